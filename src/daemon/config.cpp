@@ -156,6 +156,7 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   c.matcher.line_max_lines = int_key(m, "line_max_lines", c.matcher.line_max_lines, {4, 1000});
   c.matcher.line_max_rotation_deg = m.number("line_max_rotation_deg", c.matcher.line_max_rotation_deg, {0, 180});
   c.matcher.line_scene_depth_m = m.number("line_scene_depth_m", c.matcher.line_scene_depth_m, {0.1, 100});
+  c.matcher.line_floor_range_m = m.number("line_floor_range_m", c.matcher.line_floor_range_m, {0, 100});
 
   const Table k = root.table("controller");
   auto& ctl = c.controller;

@@ -109,6 +109,7 @@ struct DaemonConfig {
     int line_max_lines = 60;
     double line_max_rotation_deg = 5.0;
     double line_scene_depth_m = 3.0;
+    double line_floor_range_m = 4.0;
   } matcher;
   struct Controller {  // consumed by nav::GoToPoseController (nav/controller.hpp)
     double k_rho = 0.3, k_alpha = 0.8, k_beta = 0.15;

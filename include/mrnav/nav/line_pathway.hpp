@@ -23,6 +23,11 @@
 // per frame and never throws.
 #include <memory>
 #include <optional>
+#include <span>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
 
 #include "mrnav/daemon/config.hpp"
 #include "mrnav/daemon/stages.hpp"
@@ -31,6 +36,32 @@
 #include "mrnav/nav/goal.hpp"
 
 namespace mrnav::nav {
+
+// The floor point a pixel sees (robot frame, metres): the ray through (u, v) meets z = 0. nullopt at or
+// above the horizon and beyond max_range_m.
+std::optional<Eigen::Vector2d> floor_point(double u, double v, const Intrinsics& k, const CameraMount& mount,
+                                           double max_range_m);
+
+// A line put on the floor: both ends below the horizon and within range. `line` indexes the line set.
+struct FloorSegment {
+  Eigen::Vector2d a, b;
+  int line = -1;
+};
+std::vector<FloorSegment> floor_segments(std::span<const match::Line> lines, const Intrinsics& k,
+                                         const CameraMount& mount, double max_range_m);
+
+// Rigid motion of the floor plane T_GC (current robot frame -> goal robot frame) from corresponding floor
+// segments (pairs of indices into `goal` and `current`): Gauss-Newton on the distances of the current
+// segments' ends to the goal segments' lines, Huber weights (5 cm), three rounds dropping pairs beyond
+// max(5 cm, 3 x the median). nullopt with fewer than three pairs left or a singular system.
+struct FloorFit {
+  Pose2 current_in_goal;
+  int pairs = 0, inliers = 0;
+  double rms_m = 0.0;             // RMS end-to-line distance of the inliers
+  double direction_spread = 0.0;  // largest angle between inlier directions (mod pi), radians
+};
+std::optional<FloorFit> fit_floor(std::span<const FloorSegment> goal, std::span<const FloorSegment> current,
+                                  std::span<const std::pair<int, int>> pairs, const Pose2& start = {});
 
 std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& config, const GoalLines& goal,
                                                    const std::optional<Intrinsics>& goal_camera,
