@@ -200,6 +200,9 @@ void TvL1Flow::record_pyramid(CommandList& cmd, int slot, const Buffer& frame, b
   Pyramid& p = pyramid_[size_t(slot)];
   const int w = sizes_[0].width, h = sizes_[0].height;
   const Buffer* range = normalized ? &range_ : nullptr;
+  // scratch and this slot's levels were read by earlier work (the other frame's pyramid, a previous
+  // solve), and are written now
+  cmd.barrier(Hazard::ComputeToCompute);
   if (presmooth_) {
     // The first pass also normalises (the taps sum to 1, so blur and affine map commute).
     tvl1_.blur(cmd, 0, *presmooth_, frame, tmp_b_, w, h, range);
@@ -278,6 +281,8 @@ void TvL1Flow::record_solve(CommandList& cmd, bool warm) {
     const LevelSize size = sizes_[size_t(s)];
     if (s == last) {
       if (!warm) {
+        // u and p were read by earlier work (a previous solve), and are overwritten by fills now
+        cmd.barrier(Hazard::ComputeToTransfer);
         cmd.fill(l.u, 0);
         cmd.fill(l.p, 0);
         // u and p zeroed by fills, read and written by the solver
@@ -291,6 +296,8 @@ void TvL1Flow::record_solve(CommandList& cmd, bool warm) {
       if (params_.warm_dual) {
         tvl1_.upsample(cmd, 4, c.p, cs.width, cs.height, l.p, size.width, size.height, 1.0f);
       } else {
+        // p was read by earlier work (a previous solve), and is overwritten by a fill now
+        cmd.barrier(Hazard::ComputeToTransfer);
         cmd.fill(l.p, 0);
         // p zeroed by a fill, read and written by the solver
         cmd.barrier(Hazard::TransferToCompute);

@@ -18,10 +18,10 @@ const std::vector<std::string>& TvL1Params::preset_names() {
 TvL1Params TvL1Params::preset(std::string_view name) {
   TvL1Params p;  // the model, the pyramid and the stopping rule of the IPOL reference
   if (name == "quality") {
-    // 2 warps of at most 20 steps at the finest scale, 5 of at most 20 at every coarser one, the stopping
-    // rule tested every 5 steps, the dual variable carried up the pyramid and a 5x5 median after each
-    // warp: IPOL's accuracy at about 40% of its iterations, most of them saved at the expensive scales.
-    p.warps = {2, 5};
+    // Warps of at most 20 steps: 2 at the finest scale, 3 at the next, 5 at every coarser one; the
+    // stopping rule tested every 5 steps; the dual variable carried up the pyramid; a 5x5 median after
+    // each warp. Within 2% of IPOL's error for about 35% of its work, saved at the expensive scales.
+    p.warps = {2, 3, 5};
     p.iterations = {20};
     p.check_every = 5;
     p.warm_dual = true;
@@ -38,13 +38,16 @@ TvL1Params TvL1Params::preset(std::string_view name) {
     return p;
   }
   if (name == "video") {
-    // A stream: three scales, warm start from the previous frame, fixed cost per frame.
+    // A stream: three scales, one warp each (12 steps at the finest, 20 below), the coarsest started
+    // from the previous frame's flow, a fixed schedule so that every frame costs the same.
     p.scales = 3;
     p.warps = {1};
-    p.iterations = {20};
+    p.iterations = {12, 20};
     p.check_every = 0;
     p.normalize = false;
     p.warm_start = true;
+    p.warm_dual = true;
+    p.median_radius = 1;
     return p;
   }
   throw InputError(fmt::format("unknown flow preset '{}' (expected quality, fast or video)", name));

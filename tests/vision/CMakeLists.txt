@@ -11,3 +11,6 @@ mrnav_add_test(test_tvl1_params SOURCES test_tvl1_params.cpp LIBS mrnav_vision L
 mrnav_add_test(test_flow_cli SOURCES test_flow_cli.cpp LIBS mrnav_vision opencv_core opencv_video nlohmann_json::nlohmann_json
                LABELS vision tvl1 cli)
 add_dependencies(test_flow_cli mrnav)
+# The solver through the descriptor-set path (devices without VK_KHR_push_descriptor).
+add_test(NAME tvl1.descriptor_set_fallback COMMAND test_tvl1_flow --gtest_filter=Tvl1Flow.WholeFlow*:Tvl1Flow.Stream*)
+set_tests_properties(tvl1.descriptor_set_fallback PROPERTIES ENVIRONMENT "MRNAV_PUSH_DESCRIPTORS=0" LABELS "vision;tvl1")

@@ -100,49 +100,66 @@ Sequence resized_sequence(const fs::path& data, const std::string& pass, int w, 
 
 struct VideoRow {
   int width, height;
-  double fps, ms_per_frame, epe_video, epe_quality;
+  double fps;         // throughput, two frames in flight
+  double latency_ms;  // one frame alone: upload, record, submit, wait
+  double epe_video, epe_quality;
 };
 
-// The stream as a camera would give it: per frame, the 8-bit frame into a mapped buffer, then one
-// command buffer (conversion, pyramid, flow), submit, wait. Frames cycle through the four Sintel frames.
+// The stream as the daemon's GPU thread runs it: a ring of two frame slots, each with its own 8-bit
+// upload and float frame buffers; per frame, the frame into the slot's mapped upload buffer, one
+// command buffer (copy, conversion, pyramid, flow), submit; the next frame is recorded while this one
+// runs, and a slot is reused once its previous frame is done. Frames cycle through the four frames.
 VideoRow run_video(gpu::Context& ctx, const Sequence& seq, int frames, int repeat) {
   const int w = seq.frames[0].width(), h = seq.frames[0].height();
   const TvL1Params video = TvL1Params::preset("video");
   vision::ImageOps ops(ctx);
   vision::TvL1Flow flow(ctx, ops, w, h, video);
-  gpu::FrameRing ring(ctx, 1, 8, 2 * flow.max_dispatches() + 16);
-  gpu::Buffer bytes(ctx, (vk::DeviceSize(w) * vk::DeviceSize(h) + 3) / 4 * 4);
-  gpu::Buffer upload(ctx, bytes.bytes(), gpu::MemoryUse::Upload);
-  gpu::Buffer grey(ctx, vision::float_bytes(w, h));
-  auto frame = [&](const ImageU8& img) {
-    std::memcpy(upload.mapped(), img.data(), img.size());
-    auto slot = ring.begin();
+  gpu::FrameRing ring(ctx, 2, 8, 2 * flow.max_dispatches() + 16);
+  struct SlotBuffers {
+    gpu::Buffer upload, bytes, grey;
+  };
+  std::vector<SlotBuffers> slots;
+  const vk::DeviceSize words = (vk::DeviceSize(w) * vk::DeviceSize(h) + 3) / 4 * 4;
+  for (uint32_t i = 0; i < ring.size(); ++i)
+    slots.push_back({gpu::Buffer(ctx, words, gpu::MemoryUse::Upload), gpu::Buffer(ctx, words),
+                     gpu::Buffer(ctx, vision::float_bytes(w, h))});
+  auto submit = [&](const ImageU8& img) -> gpu::FrameSlot& {
+    auto slot = ring.begin();  // waits for this slot's previous frame
     if (!slot) throw Error(slot.error().what);
+    SlotBuffers& b = slots[(*slot)->index()];
+    std::memcpy(b.upload.mapped(), img.data(), img.size());
     gpu::CommandList& cmd = (*slot)->cmd();
-    cmd.copy(upload, bytes, bytes.bytes());
+    cmd.copy(b.upload, b.bytes, words);
     // 8-bit frame written by the copy, read by the conversion
     cmd.barrier(gpu::Hazard::TransferToCompute);
-    ops.to_float(cmd, vision::PixelFormat::Grey, bytes, w, grey, w, h);
+    ops.to_float(cmd, vision::PixelFormat::Grey, b.bytes, w, b.grey, w, h);
     // float frame written by the conversion, read by the pyramid
     cmd.barrier(gpu::Hazard::ComputeToCompute);
-    flow.record_frame(cmd, grey);
+    flow.record_frame(cmd, b.grey);
     if (auto r = ring.submit(**slot); !r) throw Error(r.error().what);
-    if (auto r = ring.wait(**slot); !r) throw Error(r.error().what);
+    return **slot;
+  };
+  auto wait = [&](gpu::FrameSlot& slot) {
+    if (auto r = ring.wait(slot); !r) throw Error(r.error().what);
   };
   // Accuracy: the stream 1, 2, 3 (the flow 2 -> 3 warm-started from 1 -> 2).
-  for (int i = 0; i < 3; ++i) frame(seq.frames[size_t(i)]);
+  for (int i = 0; i < 3; ++i) wait(submit(seq.frames[size_t(i)]));
   FlowField out(w, h);
   gpu::download(ctx, flow.u(), out.u.data(), out.u.bytes());
   gpu::download(ctx, flow.v(), out.v.data(), out.v.bytes());
   VideoRow row{w, h, 0, 0, vision::ref::end_point_error(out, seq.truth).mean, 0};
-  std::vector<double> rates;
+  std::vector<double> rates, latencies;
   for (int r = 0; r < repeat; ++r) {
     const int64_t t0 = monotonic_ns();
-    for (int i = 0; i < frames; ++i) frame(seq.frames[size_t(i % 4)]);
+    for (int i = 0; i < frames; ++i) submit(seq.frames[size_t(i % 4)]);
+    ring.wait_idle();
     rates.push_back(frames / ns_to_s(monotonic_ns() - t0));
+    const int64_t t1 = monotonic_ns();
+    for (int i = 0; i < 10; ++i) wait(submit(seq.frames[size_t(i % 4)]));
+    latencies.push_back(ns_to_ms(monotonic_ns() - t1) / 10);
   }
   row.fps = stats::median(rates);
-  row.ms_per_frame = 1000.0 / row.fps;
+  row.latency_ms = stats::median(latencies);
   return row;
 }
 
@@ -152,6 +169,7 @@ struct Options {
   int repeat = 3;
   int frames = 200;
   bool skip_opencv_tvl1 = false;
+  std::string part = "all";
 };
 
 int run(const Options& o) {
@@ -163,13 +181,14 @@ int run(const Options& o) {
   nlohmann::json j;
   j["device"] = ctx.device_name();
   j["repeat"] = o.repeat;
-  if (!o.json) {
-    fmt::print("mrnav bench flow on {} ({} timed runs per method after a warm-up; median ms per pair)\n",
-               ctx.device_name(), o.repeat);
+  if (!o.json) fmt::print("mrnav bench flow on {}\n", ctx.device_name());
+  if (!o.json && o.part != "video") {
+    fmt::print("{} timed runs per method after a warm-up; median end-point error / ms per pair:\n", o.repeat);
     fmt::print("| pair | mrnav quality | mrnav fast | OpenCV TV-L1 default | OpenCV DIS medium | OpenCV TV-L1 / mrnav quality | OpenCV TV-L1 / mrnav fast |\n");
     fmt::print("| --- | --- | --- | --- | --- | --- | --- |\n");
   }
   for (const Pair& p : all) {
+    if (o.part == "video") break;
     const ImageU8 a = io::read_gray(p.image0), b = io::read_gray(p.image1);
     const FlowField truth = io::read_flo(p.truth);
     spdlog::info("{}: mrnav quality", p.name);
@@ -200,23 +219,25 @@ int run(const Options& o) {
                  p.name, a.width(), a.height(), mq.epe, mq.ms, mf.epe, mf.ms, tv.epe, tv.ms, di.epe, di.ms, rq, rf);
   }
 
-  if (!o.json) {
-    fmt::print("\nvideo preset on Sintel alley_1 resized (stream of frames, one command buffer each, submit and wait):\n");
-    fmt::print("| size | pass | frames/s | ms/frame | EPE video (2->3, warm) | EPE quality (same size) | ratio |\n");
+  if (!o.json && o.part != "pairs") {
+    fmt::print("\nvideo preset on Sintel alley_1 resized (a stream, one command buffer per frame, two frames in flight;\n"
+               "latency: one frame alone, upload to flow done):\n");
+    fmt::print("| size | pass | frames/s | latency ms | EPE video (2->3, warm) | EPE quality (same size) | ratio |\n");
     fmt::print("| --- | --- | --- | --- | --- | --- | --- |\n");
   }
   for (auto [w, h] : {std::pair{320, 240}, std::pair{160, 120}}) {
+    if (o.part == "pairs") break;
     for (const std::string pass : {"clean", "final"}) {
       const Sequence seq = resized_sequence(data, pass, w, h);
       spdlog::info("video {}x{} {}", w, h, pass);
       VideoRow row = run_video(ctx, seq, o.frames, o.repeat);
       row.epe_quality = run_mrnav(ctx, quality, seq.frames[1], seq.frames[2], seq.truth, 1).epe;
       j["video"].push_back({{"width", w}, {"height", h}, {"pass", pass}, {"fps", row.fps},
-                            {"ms_per_frame", row.ms_per_frame}, {"epe_video", row.epe_video},
+                            {"latency_ms", row.latency_ms}, {"epe_video", row.epe_video},
                             {"epe_quality", row.epe_quality}, {"epe_ratio", row.epe_video / row.epe_quality}});
       if (!o.json)
         fmt::print("| {}x{} | {} | {:.1f} | {:.2f} | {:.3f} px | {:.3f} px | {:.2f} |\n", w, h, pass, row.fps,
-                   row.ms_per_frame, row.epe_video, row.epe_quality, row.epe_video / row.epe_quality);
+                   row.latency_ms, row.epe_video, row.epe_quality, row.epe_video / row.epe_quality);
     }
   }
   if (o.json) print_json(j.dump());
@@ -230,6 +251,7 @@ Runner setup(CLI::App& cmd) {
   cmd.add_option("--repeat", o->repeat, "Timed runs per method and pair (median reported)")->check(CLI::Range(1, 100));
   cmd.add_option("--frames", o->frames, "Frames per video-rate measurement")->check(CLI::Range(10, 100000));
   cmd.add_flag("--skip-opencv-tvl1", o->skip_opencv_tvl1, "Leave out OpenCV's TV-L1 (slow) while iterating");
+  cmd.add_option("--part", o->part, "all, pairs or video")->check(CLI::IsMember({"all", "pairs", "video"}));
   return [o] { return run(*o); };
 }
 

@@ -4,13 +4,16 @@
 // twin is vision/tvl1_ref.hpp; tests/vision/test_tvl1*.cpp compare them stage by stage and whole.
 //
 // Contract (TvL1Flow): created once at setup for one image size and parameter set, on the thread that
-// owns the Context; it owns its pipelines and every buffer it uses (pyramids of two frames, flow and
-// dual variables per level, scratch), so recording allocates nothing. The record_* calls only record
-// into the caller's CommandList (a whole frame lives in one command buffer, with no host round trip:
-// the stopping rule runs on the GPU through indirect dispatches). The caller submits, and must not
-// record another flow into a command buffer while one that uses the same TvL1Flow is in flight. The
-// buffers returned by the accessors stay valid for the object's life; their contents are those of the
-// last recorded flow once its command buffer has completed.
+// owns the Context (the GPU thread), which alone then calls it; it owns its pipelines and every buffer
+// it uses (pyramids of two frames, flow and dual variables per level, scratch), so recording allocates
+// nothing and does not throw (on devices without push descriptors, given a FrameRing whose descriptor
+// pools hold max_dispatches()). The record_* calls only record into the caller's CommandList (a whole frame
+// lives in one command buffer, with no host round trip: the stopping rule runs on the GPU through
+// indirect dispatches); the caller submits, to one queue in recording order (each recording begins
+// with barriers against the work recorded before it, so the next frame may be recorded while the last
+// is in flight). The input buffers must be written before the recording's first dispatch (the caller's
+// barrier). The buffers returned by the accessors stay valid for the object's life; their contents are
+// those of the last recorded flow once its command buffer has completed.
 //
 // Stages are marked for the profiler: cmd.mark("pyramid") after the pyramids, cmd.mark("flow") after
 // the flow.
@@ -205,7 +208,8 @@ class TvL1Flow {
 };
 
 // One-shot pairs for tools and benchmarks: CPU images in, FlowField out. The constructor does all the
-// setup (pipelines, buffers, command buffer); run() is what is timed.
+// setup (pipelines, buffers, a one-slot FrameRing); run() is what is timed, and blocks until the flow is
+// back on the CPU. Contract: one thread, the Context's; not for the frame path (it throws on failure).
 class TvL1Pair {
  public:
   TvL1Pair(gpu::Context& ctx, int width, int height, const TvL1Params& params);
