@@ -12,8 +12,12 @@
 namespace mrnav::vision {
 
 namespace {
-cv::Mat wrap(const ImageU8& img) { return cv::Mat(img.height(), img.width(), CV_8UC1, const_cast<uint8_t*>(img.data())); }
-cv::Mat wrap(const ImageF& img) { return cv::Mat(img.height(), img.width(), CV_32FC1, const_cast<float*>(img.data())); }
+cv::Mat wrap(const ImageU8& img) {
+  return cv::Mat(img.height(), img.width(), CV_8UC1, const_cast<uint8_t*>(img.data()));
+}
+cv::Mat wrap(const ImageF& img) {
+  return cv::Mat(img.height(), img.width(), CV_32FC1, const_cast<float*>(img.data()));
+}
 }  // namespace
 
 struct OpenCvFlow::Impl {

@@ -57,7 +57,8 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   dual_ = kernel(ctx, ShaderId::tvl1_dual, 2, sizeof(Tvl1DualPush), kLocal2d);
   warp_ = kernel(ctx, ShaderId::tvl1_warp, 6, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
   gate_ = kernel(ctx, ShaderId::tvl1_gate, 3, sizeof(Tvl1GatePush), kLocal1d);
-  for (int f = 0; f < 2; ++f) minmax_[f] = kernel(ctx, ShaderId::tvl1_minmax, 4, sizeof(Tvl1CountPush), kLocal1d, {f == 1});
+  for (int f = 0; f < 2; ++f)
+    minmax_[f] = kernel(ctx, ShaderId::tvl1_minmax, 4, sizeof(Tvl1CountPush), kLocal1d, {f == 1});
   if (median_radius > 0)
     median_ = kernel(ctx, ShaderId::tvl1_median, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
   upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample, 2, sizeof(ResamplePush), kLocal2d, {int32_t{2}, bicubic});
@@ -66,7 +67,8 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
   for (int axis = 0; axis < 2; ++axis)
     for (int affine = 0; affine < 2; ++affine)
-      blur_[axis][affine] = kernel(ctx, ShaderId::tvl1_blur, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, affine == 1});
+      blur_[axis][affine] =
+          kernel(ctx, ShaderId::tvl1_blur, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, affine == 1});
 }
 
 std::array<uint32_t, 3> TvL1Ops::local_size() { return kLocal2d; }
@@ -106,7 +108,8 @@ void TvL1Ops::warp_terms(CommandList& cmd, const Buffer& i0, const Buffer& i1, c
 
 void TvL1Ops::primal(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& terms, const Buffer& partials,
                      int width, int height, double lambda, double theta, bool check, const Indirect* indirect) const {
-  const Tvl1PrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta), check ? 1 : 0};
+  const Tvl1PrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta),
+                            check ? 1 : 0};
   if (indirect) cmd.dispatch_indirect(primal_, {u, p, terms, partials}, *indirect->args, indirect->offset, push);
   else cmd.dispatch(primal_, {u, p, terms, partials}, groups(width, height), push);
 }
@@ -123,8 +126,8 @@ void TvL1Ops::gate(CommandList& cmd, const Buffer& partials, const Buffer& args,
   cmd.dispatch(gate_, {partials, args, counters}, {1, 1, 1}, push);
 }
 
-void TvL1Ops::solve_small(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& terms, const Buffer& counters,
-                          const Tvl1SolveSmallPush& push) const {
+void TvL1Ops::solve_small(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& terms,
+                          const Buffer& counters, const Tvl1SolveSmallPush& push) const {
   cmd.dispatch(solve_small_, {u, p, terms, counters}, {1, 1, 1}, push);
 }
 
@@ -323,10 +326,16 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
   const int n = params_.iterations_at(s), k = params_.check_every;
   const float threshold = static_cast<float>(params_.epsilon * params_.epsilon * double(w) * double(h));
   if (w * h <= TvL1Ops::kSmallLevelPixels) {
-    tvl1_.solve_small(cmd, l.u, l.p, terms_, counters_,
-                      Tvl1SolveSmallPush{w, h, static_cast<float>(params_.lambda * params_.theta),
-                                         static_cast<float>(params_.theta), static_cast<float>(params_.tau / params_.theta),
-                                         n, k, threshold, uint32_t(warp_index)});
+    const Tvl1SolveSmallPush push{w,
+                                  h,
+                                  static_cast<float>(params_.lambda * params_.theta),
+                                  static_cast<float>(params_.theta),
+                                  static_cast<float>(params_.tau / params_.theta),
+                                  n,
+                                  k,
+                                  threshold,
+                                  uint32_t(warp_index)};
+    tvl1_.solve_small(cmd, l.u, l.p, terms_, counters_, push);
     // u and p written by the solver, read by the median, the next warp or the upsampling
     cmd.barrier(Hazard::ComputeToCompute);
   } else {

@@ -149,7 +149,8 @@ std::vector<LevelSize> pyramid_sizes(int width, int height, const TvL1Params& pa
   std::vector<LevelSize> sizes{{width, height}};
   const int n = params.scale_count(width, height);
   for (int s = 1; s < n; ++s)
-    sizes.push_back({ref::zoom_size(sizes.back().width, params.zoom), ref::zoom_size(sizes.back().height, params.zoom)});
+    sizes.push_back(
+        {ref::zoom_size(sizes.back().width, params.zoom), ref::zoom_size(sizes.back().height, params.zoom)});
   return sizes;
 }
 

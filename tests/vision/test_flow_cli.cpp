@@ -85,7 +85,8 @@ class FlowCli : public test::GpuTest {
 
 TEST_F(FlowCli, FloAgreesWithAnIndependentReader) {
   const std::string flo = in("out.flo"), png = in("out.png");
-  const Result r = mrnav("flow " + in("a.png") + " " + in("b.png") + " -o " + flo + " --png " + png + " --preset fast --json");
+  const Result r =
+      mrnav("flow " + in("a.png") + " " + in("b.png") + " -o " + flo + " --png " + png + " --preset fast --json");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.err, "");  // no warnings, no validation messages
   EXPECT_EQ(lines(r.out), 1);

@@ -91,10 +91,12 @@ TEST_F(Tvl1Flow, PyramidMatchesReference) {
     const LevelSize size = flow.level_size(s);
     ASSERT_EQ(size.width, p0.image[size_t(s)].width());
     ASSERT_EQ(size.height, p0.image[size_t(s)].height());
-    EXPECT_TRUE(test::images_near(from_gpu(flow.previous_image(s), size.width, size.height), p0.image[size_t(s)], {5e-3, 1e-5}));
-    EXPECT_TRUE(test::images_near(from_gpu(flow.current_image(s), size.width, size.height), p1.image[size_t(s)], {5e-3, 1e-5}));
-    EXPECT_TRUE(test::images_near(from_gpu(flow.current_grad_x(s), size.width, size.height), p1.grad_x[size_t(s)], {5e-3, 1e-5}));
-    EXPECT_TRUE(test::images_near(from_gpu(flow.current_grad_y(s), size.width, size.height), p1.grad_y[size_t(s)], {5e-3, 1e-5}));
+    auto get = [&](const Buffer& buf) { return from_gpu(buf, size.width, size.height); };
+    const test::Tolerance tol{5e-3, 1e-5};
+    EXPECT_TRUE(test::images_near(get(flow.previous_image(s)), p0.image[size_t(s)], tol));
+    EXPECT_TRUE(test::images_near(get(flow.current_image(s)), p1.image[size_t(s)], tol));
+    EXPECT_TRUE(test::images_near(get(flow.current_grad_x(s)), p1.grad_x[size_t(s)], tol));
+    EXPECT_TRUE(test::images_near(get(flow.current_grad_y(s)), p1.grad_y[size_t(s)], tol));
   }
 }
 

@@ -97,14 +97,19 @@ TEST(Tvl1Params, ConfigPresetThenOverrides) {
 }
 
 TEST(Tvl1Params, ConfigErrorsNameFileLineAndKey) {
-  EXPECT_EQ(error_of([] { from_text("[flow]\ntau = 0.5\n"); }), "flow.toml:2: flow.tau: 0.5 is out of range [0.0001, 0.25]");
-  EXPECT_EQ(error_of([] { from_text("[flow]\nlambda = 0.1\nlamda = 0.2\n"); }), "flow.toml:3: unknown key 'flow.lamda'");
-  EXPECT_NE(error_of([] { from_text("[flow]\npreset = 'turbo'\n"); }).find("flow.toml:2: flow.preset"), std::string::npos);
+  auto has = [](const std::string& text, const std::string& part) {
+    return error_of([&] { from_text(text); }).find(part) != std::string::npos;
+  };
+  EXPECT_EQ(error_of([] { from_text("[flow]\ntau = 0.5\n"); }),
+            "flow.toml:2: flow.tau: 0.5 is out of range [0.0001, 0.25]");
+  EXPECT_EQ(error_of([] { from_text("[flow]\nlambda = 0.1\nlamda = 0.2\n"); }),
+            "flow.toml:3: unknown key 'flow.lamda'");
+  EXPECT_TRUE(has("[flow]\npreset = 'turbo'\n", "flow.toml:2: flow.preset"));
   EXPECT_NE(error_of([] { from_text("[flow]\nwarps = 5\n"); }).find("flow.toml:2: flow.warps: expected an array"),
             std::string::npos);
   EXPECT_NE(error_of([] { from_text("[flow]\nwarps = [2, 0]\n"); }).find("flow.toml:2: flow.warps: element 1 = 0"),
             std::string::npos);
-  EXPECT_NE(error_of([] { from_text("[flow]\niterations = [2.5]\n"); }).find("2.5 is not an integer"), std::string::npos);
+  EXPECT_TRUE(has("[flow]\niterations = [2.5]\n", "2.5 is not an integer"));
   EXPECT_NE(error_of([] { from_text("[flow]\ninterp = 'nearest'\n"); }).find("flow.toml:2: flow.interp"),
             std::string::npos);
   EXPECT_NE(error_of([] { from_text("[flow]\nmedian_radius = 3\n"); }).find("out of range [0, 2]"), std::string::npos);

@@ -45,14 +45,15 @@ std::vector<Pair> pairs(const fs::path& data) {
   std::vector<Pair> all{
       {"Middlebury Grove3", flow / "middlebury-grove3/frame10.png", flow / "middlebury-grove3/frame11.png",
        flow / "middlebury-grove3/flow10.flo"},
-      {"Sintel alley_1 clean", flow / "sintel-alley_1/clean/frame_0002.png", flow / "sintel-alley_1/clean/frame_0003.png",
-       flow / "sintel-alley_1/gt/frame_0002.flo"},
-      {"Sintel alley_1 final", flow / "sintel-alley_1/final/frame_0002.png", flow / "sintel-alley_1/final/frame_0003.png",
-       flow / "sintel-alley_1/gt/frame_0002.flo"},
+      {"Sintel alley_1 clean", flow / "sintel-alley_1/clean/frame_0002.png",
+       flow / "sintel-alley_1/clean/frame_0003.png", flow / "sintel-alley_1/gt/frame_0002.flo"},
+      {"Sintel alley_1 final", flow / "sintel-alley_1/final/frame_0002.png",
+       flow / "sintel-alley_1/final/frame_0003.png", flow / "sintel-alley_1/gt/frame_0002.flo"},
   };
   for (const Pair& p : all)
     for (const fs::path& f : {p.image0, p.image1, p.truth})
-      if (!fs::exists(f)) throw InputError(fmt::format("{}: missing (is --data or $MRNAV_DATA the shared data folder?)", f.string()));
+      if (!fs::exists(f))
+        throw InputError(fmt::format("{}: missing (is --data or $MRNAV_DATA the shared data folder?)", f.string()));
   return all;
 }
 
@@ -184,7 +185,8 @@ int run(const Options& o) {
   if (!o.json) fmt::print("mrnav bench flow on {}\n", ctx.device_name());
   if (!o.json && o.part != "video") {
     fmt::print("{} timed runs per method after a warm-up; median end-point error / ms per pair:\n", o.repeat);
-    fmt::print("| pair | mrnav quality | mrnav fast | OpenCV TV-L1 default | OpenCV DIS medium | OpenCV TV-L1 / mrnav quality | OpenCV TV-L1 / mrnav fast |\n");
+    fmt::print("| pair | mrnav quality | mrnav fast | OpenCV TV-L1 default | OpenCV DIS medium "
+               "| OpenCV TV-L1 / mrnav quality | OpenCV TV-L1 / mrnav fast |\n");
     fmt::print("| --- | --- | --- | --- | --- | --- | --- |\n");
   }
   for (const Pair& p : all) {
@@ -215,12 +217,14 @@ int run(const Options& o) {
                           {"ratio_opencv_tvl1_to_quality", rq},
                           {"ratio_opencv_tvl1_to_fast", rf}});
     if (!o.json)
-      fmt::print("| {} {}x{} | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms | {:.1f}x | {:.1f}x |\n",
+      fmt::print("| {} {}x{} | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms "
+                 "| {:.3f} px / {:.0f} ms | {:.1f}x | {:.1f}x |\n",
                  p.name, a.width(), a.height(), mq.epe, mq.ms, mf.epe, mf.ms, tv.epe, tv.ms, di.epe, di.ms, rq, rf);
   }
 
   if (!o.json && o.part != "pairs") {
-    fmt::print("\nvideo preset on Sintel alley_1 resized (a stream, one command buffer per frame, two frames in flight;\n"
+    fmt::print("\nvideo preset on Sintel alley_1 resized (a stream, one command buffer per frame, two frames in "
+               "flight;\n"
                "latency: one frame alone, upload to flow done):\n");
     fmt::print("| size | pass | frames/s | latency ms | EPE video (2->3, warm) | EPE quality (same size) | ratio |\n");
     fmt::print("| --- | --- | --- | --- | --- | --- | --- |\n");

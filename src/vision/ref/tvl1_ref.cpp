@@ -136,7 +136,8 @@ Pyramid tvl1_pyramid(const ImageF& frame, const TvL1Params& params) {
 TvL1RefResult tvl1_flow(const ImageF& i0, const ImageF& i1, const TvL1Params& params, const FlowField* coarse_init,
                         const DualState* dual_init) {
   if (!i0.same_size(i1) || i0.empty()) throw std::invalid_argument("tvl1_flow: images must be non-empty and equal");
-  if (!params.normalize) return tvl1_flow(tvl1_pyramid(i0, params), tvl1_pyramid(i1, params), params, coarse_init, dual_init);
+  if (!params.normalize)
+    return tvl1_flow(tvl1_pyramid(i0, params), tvl1_pyramid(i1, params), params, coarse_init, dual_init);
   const Affine a = tvl1_joint_range(i0, i1);
   return tvl1_flow(tvl1_pyramid(tvl1_normalize(i0, a), params), tvl1_pyramid(tvl1_normalize(i1, a), params), params,
                    coarse_init, dual_init);
@@ -162,8 +163,8 @@ TvL1RefResult tvl1_flow(const Pyramid& p0, const Pyramid& p1, const TvL1Params& 
     const int w = I0.width(), h = I0.height();
     const double n = double(w) * double(h);
     for (int warp = 0; warp < params.warps_at(s); ++warp) {
-      const WarpTerms t =
-          tvl1_warp_terms(I0, I1, p1.grad_x[size_t(s)], p1.grad_y[size_t(s)], u.u, u.v, params.interp, params.border_mask);
+      const WarpTerms t = tvl1_warp_terms(I0, I1, p1.grad_x[size_t(s)], p1.grad_y[size_t(s)], u.u, u.v, params.interp,
+                                          params.border_mask);
       int it = 0;
       while (it < params.iterations_at(s)) {
         ++it;
@@ -190,8 +191,8 @@ TvL1RefResult tvl1_flow(const Pyramid& p0, const Pyramid& p1, const TvL1Params& 
     u = std::move(up);
     if (params.warm_dual) {
       // |p| <= 1 is kept by bilinear weights (a convex combination), not by bicubic ones.
-      p = {resample(p.p11, fw, fh, sx, sy, 1.0, Interp::Bilinear), resample(p.p12, fw, fh, sx, sy, 1.0, Interp::Bilinear),
-           resample(p.p21, fw, fh, sx, sy, 1.0, Interp::Bilinear), resample(p.p22, fw, fh, sx, sy, 1.0, Interp::Bilinear)};
+      auto dual_up = [&](const ImageF& c) { return resample(c, fw, fh, sx, sy, 1.0, Interp::Bilinear); };
+      p = {dual_up(p.p11), dual_up(p.p12), dual_up(p.p21), dual_up(p.p22)};
     } else {
       p = zero_dual(fw, fh);
     }
