@@ -66,9 +66,9 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   unpack_ = kernel(ctx, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
   solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
   for (int axis = 0; axis < 2; ++axis)
-    for (int affine = 0; affine < 2; ++affine)
-      blur_[axis][affine] =
-          kernel(ctx, ShaderId::tvl1_blur, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, affine == 1});
+    for (int mode = 0; mode < 3; ++mode)
+      blur_[axis][mode] =
+          kernel(ctx, ShaderId::tvl1_blur, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, mode == 1, mode == 2});
 }
 
 std::array<uint32_t, 3> TvL1Ops::local_size() { return kLocal2d; }
@@ -94,11 +94,14 @@ void TvL1Ops::joint_range(CommandList& cmd, const Buffer& a, const Buffer& b, in
 }
 
 void TvL1Ops::blur(CommandList& cmd, int axis, const GaussianTaps& taps, const Buffer& src, const Buffer& dst,
-                   int width, int height, const Buffer* range) const {
-  const gpu::Kernel& k = blur_[axis][range ? 1 : 0];
+                   int width, int height, const Buffer* range, bool decimate) const {
+  if (range && decimate) throw Error("TvL1Ops::blur: normalisation and decimation are not combined");
+  const gpu::Kernel& k = blur_[axis][range ? 1 : decimate ? 2 : 0];
+  const uint32_t ow = decimate && axis == 0 ? (uint32_t(width) + 1) / 2 : uint32_t(width);
+  const uint32_t oh = decimate && axis == 1 ? (uint32_t(height) + 1) / 2 : uint32_t(height);
   // Without the normalisation the range binding is unused; any buffer fills it.
-  cmd.dispatch(k, {src, dst, taps.buffer(), range ? *range : taps.buffer()},
-               CommandList::cover(k, uint32_t(width), uint32_t(height)), BlurPush{width, height, taps.radius()});
+  cmd.dispatch(k, {src, dst, taps.buffer(), range ? *range : taps.buffer()}, CommandList::cover(k, ow, oh),
+               BlurPush{width, height, taps.radius()});
 }
 
 void TvL1Ops::warp_terms(CommandList& cmd, const Buffer& i0, const Buffer& i1, const Buffer& i1x, const Buffer& i1y,
@@ -226,6 +229,14 @@ void TvL1Flow::record_pyramid(CommandList& cmd, int slot, const Buffer& frame, b
     const LevelSize a = sizes_[size_t(s - 1)], b = sizes_[size_t(s)];
     // level s-1 written (blur or resample), read by the zoom blur
     cmd.barrier(Hazard::ComputeToCompute);
+    if (params_.zoom == 0.5) {
+      // Bicubic sampling at (2x, 2y) returns samples: two decimating passes are the whole step.
+      tvl1_.blur(cmd, 0, zoom_taps_, p.image[size_t(s - 1)], tmp_a_, a.width, a.height, nullptr, true);
+      // tmp_a (b.width x a.height) written by the horizontal pass, read by the vertical pass
+      cmd.barrier(Hazard::ComputeToCompute);
+      tvl1_.blur(cmd, 1, zoom_taps_, tmp_a_, p.image[size_t(s)], b.width, a.height, nullptr, true);
+      continue;
+    }
     tvl1_.blur(cmd, 0, zoom_taps_, p.image[size_t(s - 1)], tmp_a_, a.width, a.height);
     // tmp_a written by the horizontal pass, read by the vertical pass
     cmd.barrier(Hazard::ComputeToCompute);

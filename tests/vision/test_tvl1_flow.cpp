@@ -61,6 +61,7 @@ class Tvl1Flow : public test::GpuTest {
     gpu::download(ctx(), b, img.data(), img.bytes());
     return img;
   }
+  void check_pyramid(double zoom);
   // A real pair at a small size: Grove3 area-resized.
   std::pair<ImageU8, ImageU8> small_grove(int w, int h) {
     auto p0 = test::data_file("flow/middlebury-grove3/frame10.png");
@@ -73,11 +74,18 @@ class Tvl1Flow : public test::GpuTest {
 // The pyramids of both frames (joint normalisation, presmoothing, zoom steps, gradients of I1) at an
 // awkward size, against ref::tvl1_pyramid: blur and bicubic sampling tolerances (5e-3 on 0..255).
 TEST_F(Tvl1Flow, PyramidMatchesReference) {
+  for (double zoom : {0.5, 0.6}) {  // halving takes the decimating passes, other factors the resampling
+    SCOPED_TRACE(testing::Message() << "zoom " << zoom);
+    check_pyramid(zoom);
+  }
+}
+
+void Tvl1Flow::check_pyramid(double zoom) {
   const int w = 127, h = 129;
   const ImageF a = test::smooth_random_image(w, h, 3, 2.0, 30.0f, 140.0f);
   const ImageF b = test::smooth_random_image(w, h, 4, 2.0, 25.0f, 150.0f);
   TvL1Params params = TvL1Params::preset("quality");
-  params.zoom = 0.6;  // not only halving
+  params.zoom = zoom;
   ImageOps ops(ctx());
   TvL1Flow flow(ctx(), ops, w, h, params);
   Buffer ba = to_gpu(a), bb = to_gpu(b);

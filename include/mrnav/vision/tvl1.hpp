@@ -91,9 +91,11 @@ class TvL1Ops {
   // range_partials (2 * kRangeGroups floats), then range = {lo, gain} for blur()'s normalisation.
   void joint_range(gpu::CommandList& cmd, const gpu::Buffer& a, const gpu::Buffer& b, int n,
                    const gpu::Buffer& range_partials, const gpu::Buffer& range) const;
-  // One pass of the pyramid's Gaussian (axis 0 = x, 1 = y); with `range`, the joint normalisation too.
+  // One pass of the pyramid's Gaussian (axis 0 = x, 1 = y) over a width x height source; with `range`,
+  // the joint normalisation too; with `decimate`, only every other sample along the axis (the output is
+  // then (n + 1) / 2 long on it: a zoom-by-1/2 step is an x pass and a y pass that decimate).
   void blur(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& dst,
-            int width, int height, const gpu::Buffer* range = nullptr) const;
+            int width, int height, const gpu::Buffer* range = nullptr, bool decimate = false) const;
   void warp_terms(gpu::CommandList& cmd, const gpu::Buffer& i0, const gpu::Buffer& i1, const gpu::Buffer& i1x,
                   const gpu::Buffer& i1y, const gpu::Buffer& u, const gpu::Buffer& terms, int width, int height) const;
   // check: also write the partial sums of squared change. indirect: group counts from the GPU.
@@ -119,7 +121,7 @@ class TvL1Ops {
 
  private:
   gpu::Kernel primal_, dual_, warp_, gate_, minmax_[2], median_, upsample_u_, upsample_p_, unpack_;
-  gpu::Kernel blur_[2][2];  // [axis][affine]
+  gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
 };
