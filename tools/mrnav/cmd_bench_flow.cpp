@@ -2,10 +2,13 @@
 // shared pair with ground truth, all in this one process, one method after the other; then the video
 // preset's frame rate on the Sintel frames resized to 320x240 and 160x120, with its end-point error next
 // to the quality preset's at the same size.
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <optional>
+#include <thread>
 
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
@@ -164,6 +167,15 @@ VideoRow run_video(gpu::Context& ctx, const Sequence& seq, int frames, int repea
   return row;
 }
 
+// The 1-minute load average (Linux), to read the timings against: other work on a small machine slows a
+// device that runs on the CPU (lavapipe) and OpenCV alike, but not by the same factor. NaN elsewhere.
+double load_average() {
+  std::ifstream in("/proc/loadavg");
+  double v = std::nan("");
+  in >> v;
+  return v;
+}
+
 struct Options {
   bool json = false;
   std::string data;
@@ -182,7 +194,11 @@ int run(const Options& o) {
   nlohmann::json j;
   j["device"] = ctx.device_name();
   j["repeat"] = o.repeat;
-  if (!o.json) fmt::print("mrnav bench flow on {}\n", ctx.device_name());
+  const double load = load_average();
+  j["load_average"] = load;
+  if (!o.json)
+    fmt::print("mrnav bench flow on {} ({} CPUs, load average {:.2f} at the start)\n", ctx.device_name(),
+               std::thread::hardware_concurrency(), load);
   if (!o.json && o.part != "video") {
     fmt::print("{} timed runs per method after a warm-up; median end-point error / ms per pair:\n", o.repeat);
     fmt::print("| pair | mrnav quality | mrnav fast | OpenCV TV-L1 default | OpenCV DIS medium "
