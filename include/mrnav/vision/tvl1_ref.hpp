@@ -19,8 +19,8 @@ struct Affine {
   double lo = 0.0;
   double gain = 1.0;
 };
-Affine tvl1_joint_range(const ImageF& a, const ImageF& b);
-ImageF tvl1_normalize(const ImageF& img, Affine affine);  // tvl1_normalize.comp
+Affine tvl1_joint_range(const ImageF& a, const ImageF& b);  // tvl1_minmax.comp
+ImageF tvl1_normalize(const ImageF& img, Affine affine);    // folded into tvl1_blur.comp's first pass
 
 // tvl1_warp.comp: the per-warp terms. With border_mask, pixels whose x + u(x) leaves
 // [0, w-1] x [0, h-1] get all three terms 0 (no data term there).
@@ -34,15 +34,16 @@ struct DualState {
   ImageF p11, p12, p21, p22;
 };
 
-// tvl1_primal.comp: the data step (pointwise soft threshold, l = lambda theta) and u = v + theta div p.
-// Returns the sum over pixels of |u_new - u_old|^2.
+// tvl1_primal.comp (and the first half of each tvl1_solve_small.comp step): the data step (pointwise
+// soft threshold, l = lambda theta) and u = v + theta div p. Returns the sum of |u_new - u_old|^2.
 double tvl1_primal(ImageF& u1, ImageF& u2, const DualState& p, const WarpTerms& terms, double lambda, double theta);
 // tvl1_dual.comp: p <- (p + (tau/theta) grad u) / (1 + (tau/theta) |grad u|), forward differences.
 void tvl1_dual(const ImageF& u1, const ImageF& u2, DualState& p, double tau, double theta);
 // tvl1_median.comp: median of the (2r+1)^2 window, clamped at the border.
 ImageF median(const ImageF& img, int radius);
 
-// Pyramid of one frame: level 0 = presmoothed full resolution, then IPOL zoom_out; gradients too.
+// Pyramid of one frame (tvl1_blur.comp passes, resample.comp, gradient.comp): level 0 = presmoothed
+// full resolution, then IPOL zoom_out; central-difference gradients of every level.
 struct Pyramid {
   std::vector<ImageF> image, grad_x, grad_y;
 };
