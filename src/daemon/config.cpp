@@ -137,6 +137,9 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   rep.band_max_m = r.number("band_max_m", rep.band_max_m, {0, 3});
   if (rep.band_max_m <= rep.band_min_m)
     r.fail("band_max_m", fmt::format("{:g} must be above band_min_m ({:g})", rep.band_max_m, rep.band_min_m));
+  rep.flow_band_min_m = r.number("flow_band_min_m", rep.flow_band_min_m, {0, 3});
+  if (rep.band_max_m <= rep.flow_band_min_m)
+    r.fail("flow_band_min_m", fmt::format("{:g} must be below band_max_m ({:g})", rep.flow_band_min_m, rep.band_max_m));
   rep.line_buckets = int_key(r, "line_buckets", rep.line_buckets, {4, 16});
   rep.line_min_length_px = r.number("line_min_length_px", rep.line_min_length_px, {2, 1000});
   rep.line_min_gradient = r.number("line_min_gradient", rep.line_min_gradient, {0, 255});
@@ -144,6 +147,8 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   const Table m = root.table("matcher");
   c.matcher.method = m.string("method", c.matcher.method, {"grid", "sme", "pmht"});
   c.matcher.rotation_range_deg = m.number("rotation_range_deg", c.matcher.rotation_range_deg, {0, 180});
+  c.matcher.flow_rotation_range_deg =
+      m.number("flow_rotation_range_deg", c.matcher.flow_rotation_range_deg, {0, 180});
   c.matcher.rotation_step_deg = m.number("rotation_step_deg", c.matcher.rotation_step_deg, {0.05, 10});
   c.matcher.min_confidence = m.number("min_confidence", c.matcher.min_confidence, {0, 1});
   c.matcher.grid_acquire_m = m.number("grid_acquire_m", c.matcher.grid_acquire_m, {0, 50});
@@ -184,6 +189,10 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   ctl.weak_speed_factor = k.number("weak_speed_factor", ctl.weak_speed_factor, {0, 1});
   ctl.search_turn_degps = k.number("search_turn_degps", ctl.search_turn_degps, {0, 90});
   ctl.search_range_deg = k.number("search_range_deg", ctl.search_range_deg, {0, 180});
+  ctl.flow_search_speed_mps = k.number("flow_search_speed_mps", ctl.flow_search_speed_mps, {0, 0.5});
+  ctl.flow_min_confidence = k.number("flow_min_confidence", ctl.flow_min_confidence, {0, 1});
+  ctl.flow_gate_frames = int_key(k, "flow_gate_frames", ctl.flow_gate_frames, {1, 1000});
+  ctl.flow_search_s = k.number("flow_search_s", ctl.flow_search_s, {1, 86400});
   ctl.no_progress_s = k.number("no_progress_s", ctl.no_progress_s, {1, 86400});
   ctl.progress_m = k.number("progress_m", ctl.progress_m, {0, 10});
   ctl.timeout_s = k.number("timeout_s", ctl.timeout_s, {1, 86400});

@@ -103,6 +103,7 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock)
   spdlog::info("robot: open, battery {:.1f} V, motors {}, odometry ({:.3f}, {:.3f}, {:.1f} deg)", st.battery_v,
                st.motors_enabled ? "enabled" : "disabled", st.odometry.x, st.odometry.y, rad2deg(st.odometry.theta));
   motor_loop_ = std::make_unique<MotorLoop>(*robot_, commands_, odometry_, motor_options(config_), &profile_);
+  motor_loop_->also_publish_odometry(&gpu_odometry_);
   motor_thread_ = std::make_unique<MotorThread>(*motor_loop_, *robot_, clock_, motor_waker_, config_.motor.realtime_priority);
 }
 
@@ -197,6 +198,7 @@ void Daemon::record_gpu_stages(const GpuOutput& out, double cpu_ms) {
 void Daemon::gpu_loop() {
   int failures = 0;
   std::optional<uint32_t> held;  // an output slot kept across a failed frame
+  robot::RobotState gpu_robot;
   while (!stop_.load(std::memory_order_relaxed)) {
     heartbeat_gpu_.store(clock_.now_ns(), std::memory_order_relaxed);
     const auto index = frame_queue_.pop();
@@ -206,7 +208,8 @@ void Daemon::gpu_loop() {
     }
     if (!held) held = output_queue_.acquire();
     const int64_t t0 = clock_.now_ns();
-    auto r = gpu_->process(frames_[*index], outputs_[*held]);
+    const bool have_odometry = gpu_odometry_.read(gpu_robot) != 0;
+    auto r = gpu_->process(frames_[*index], outputs_[*held], have_odometry ? &gpu_robot : nullptr);
     const int64_t t1 = clock_.now_ns();
     frame_queue_.release(*index);
     if (!r) {

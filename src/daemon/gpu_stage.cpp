@@ -89,7 +89,7 @@ bool GpuStage::ensure_input(uint32_t slot, size_t bytes, int width, int height) 
   return true;
 }
 
-std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput& out) {
+std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput& out, const robot::RobotState* robot) {
   if (frame.width <= 0 || frame.height <= 0 || frame.pixels.size() < frame.bytes() ||
       frame.row_bytes < frame.width * vision::bytes_per_pixel(frame.format))
     return std::unexpected(fmt::format("frame {}: {}x{} with {} bytes per row is not a valid image", frame.stamp.id,
@@ -150,14 +150,18 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   if (sizes_.size() > 1) cmd.mark("pyramid");
 
   const Intrinsics intrinsics = working_intrinsics(w, h);
-  GpuFrame gf{frame.stamp, slot.index(), &pyr, have_previous_ ? &pyramids_[1 - current_] : nullptr, &frame, &intrinsics};
+  GpuFrame gf{frame.stamp, slot.index(), &pyr, have_previous_ ? &pyramids_[1 - current_] : nullptr, &frame, &intrinsics,
+              robot};
   if (!extensions_.empty()) {
     // the pyramid written above, read by the extensions' shaders
     cmd.barrier(Hazard::ComputeToCompute);
     for (auto& e : extensions_) e->record(cmd, gf);
   }
   if (auto r = ring_.submit(slot); !r) return std::unexpected(r.error().what);
-  if (auto r = ring_.wait(slot, 2'000'000'000); !r) return std::unexpected(fmt::format("GPU stalled: {}", r.error().what));
+  // A frame is far under a second even on lavapipe; 10 s means the device is gone, not busy (a CPU
+  // driver on a loaded machine can take seconds for the first frame). The motor thread has stopped
+  // the robot long before: its commands went stale.
+  if (auto r = ring_.wait(slot, 10'000'000'000); !r) return std::unexpected(fmt::format("GPU stalled: {}", r.error().what));
 
   out.stamp = frame.stamp;
   out.width = shape_.width;

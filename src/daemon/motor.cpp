@@ -47,6 +47,7 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
   const robot::RobotState& state = robot_.state();
   if (state.sips != published_sips_) {
     odometry_.write(state);
+    if (odometry2_) odometry2_->write(state);
     published_sips_ = state.sips;
   }
 

@@ -1,4 +1,4 @@
 mrnav_add_library(mrnav_nav
-  SOURCES controller.cpp goal.cpp pathways.cpp line_pathway.cpp mission.cpp plot.cpp
-  PUBLIC mrnav_daemon mrnav_match mrnav_sim mrnav_core
+  SOURCES controller.cpp goal.cpp pathways.cpp line_pathway.cpp mission.cpp plot.cpp flow_grid.cpp
+  PUBLIC mrnav_daemon mrnav_match mrnav_sim mrnav_ego mrnav_vision mrnav_core
   PRIVATE opencv_core opencv_imgproc)

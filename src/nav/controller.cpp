@@ -33,6 +33,7 @@ ControllerParams controller_params(const daemon::DaemonConfig& config) {
   p.search_turn_radps = deg2rad(c.search_turn_degps);
   p.search_range_rad = deg2rad(c.search_range_deg);
   p.no_progress_s = c.no_progress_s;
+  p.search_s = c.no_progress_s;
   p.progress_m = c.progress_m;
   p.timeout_s = c.timeout_s;
   return p;
@@ -253,8 +254,8 @@ daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match
   status_.has_goal = g.has_value();
   if (!g) {
     // Nothing to drive to yet: look for the goal.
-    if (ns_to_s(now_ns - best_rho_ns_) > params_.no_progress_s) {
-      finish(Outcome::NoProgress, fmt::format("no confident match of the goal in {:.0f} s", params_.no_progress_s));
+    if (ns_to_s(now_ns - best_rho_ns_) > params_.search_s) {
+      finish(Outcome::NoProgress, fmt::format("no confident match of the goal in {:.0f} s", params_.search_s));
       return c;
     }
     // Look around: turn back and forth within search_range of the heading where the search began, so
@@ -269,6 +270,7 @@ daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match
       if (off > params_.search_range_rad) search_dir_ = -1.0;
       else if (off < -params_.search_range_rad) search_dir_ = 1.0;
       c.w_radps = search_dir_ * params_.search_turn_radps;
+      c.v_mps = params_.search_speed_mps;
     }
     return c;
   }

@@ -155,17 +155,33 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
     goal_ = load_goal(options_.goal_file, config_.representation.cell_m);
     spdlog::info("mission: goal {} ({}; pathways {})", options_.goal_file.string(), goal_.kind, goal_.pathways());
   } else {
-    // Record the goal as mrnavd --record-goal would at the goal pose: two frames, the second for the
-    // residual at the goal itself (a different noise draw where the scenario has camera noise).
+    // Record the goal as mrnavd --record-goal would, driving up to the goal pose: kApproachFrames
+    // frames kApproachStepM apart along the goal's heading (the optic-flow depth needs the motion;
+    // the odometry is exact), the last at the goal; then two frames standing there: the goal (the
+    // flow depth of a pair belongs to its first frame, so the goal pose's comes with the pair after
+    // it) and the residual at the goal itself (a different noise draw where the scenario has camera
+    // noise).
+    constexpr int kApproachFrames = 40;
+    constexpr double kApproachStepM = 0.03;
     daemon::GpuStage stage(*ctx_, config_.pipeline.shape, config_.camera.intrinsics, all_gpu_extensions(config_));
     Camera camera(*scene_, scenario_, config_, true);
     daemon::Frame f;
     daemon::GpuOutput out[2];
     ImageU8 view;
-    for (int i = 0; i < 2; ++i) {
-      camera.capture(scenario_.robot.goal, uint64_t(1'000'000 + i), int64_t(i) * kMs, f);
-      if (auto r = stage.process(f, out[i]); !r) throw Error(fmt::format("mission: recording the goal: {}", r.error()));
-      if (i == 0) view = camera.last().grey;
+    const int64_t period = to_ns(1.0 / options_.fps);
+    robot::RobotState odometry;
+    for (int i = 0; i <= kApproachFrames + 1; ++i) {
+      const int k = std::min(i, kApproachFrames - 1);
+      const Pose2 pose = scenario_.robot.goal * Pose2{-kApproachStepM * (kApproachFrames - 1 - k), 0.0, 0.0};
+      const int64_t t = int64_t(i) * period;
+      odometry.t_ns = t;
+      odometry.sips = uint64_t(i + 1);
+      odometry.odometry = pose;
+      odometry.v_mps = i < kApproachFrames - 1 ? kApproachStepM / ns_to_s(period) : 0.0;
+      camera.capture(pose, uint64_t(1'000'000 + i), t, f);
+      daemon::GpuOutput& o = out[i <= kApproachFrames ? 0 : 1];
+      if (auto r = stage.process(f, o, &odometry); !r) throw Error(fmt::format("mission: recording the goal: {}", r.error()));
+      if (i == kApproachFrames) view = camera.last().grey;
     }
     goal_ = goal_from_frames(config_, out[0], &out[1]);
     goal_.view = std::move(view);
@@ -250,7 +266,9 @@ MissionResult MissionRunner::run(const Pose2& start) {
     if (!pending && t >= next_capture) {
       const auto c0 = std::chrono::steady_clock::now();
       camera.capture(st.true_pose, ++frame_id, t, frame);
-      if (auto r = stage.process(frame, out); !r) throw Error(fmt::format("mission: GPU stage: {}", r.error()));
+      robot::RobotState latest;
+      const bool have_odometry = odometry.read(latest) != 0;
+      if (auto r = stage.process(frame, out, have_odometry ? &latest : nullptr); !r) throw Error(fmt::format("mission: GPU stage: {}", r.error()));
       cpu_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
       pending = true;
       due = t + latency;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <optional>
 
@@ -12,6 +13,7 @@
 #include "mrnav/gpu/buffer.hpp"
 #include "mrnav/gpu/commands.hpp"
 #include "mrnav/gpu/kernel.hpp"
+#include "mrnav/nav/flow_grid.hpp"
 #include "mrnav/nav/line_pathway.hpp"
 
 namespace mrnav::nav {
@@ -19,9 +21,6 @@ namespace mrnav::nav {
 void check_pathway(const std::string& name) {
   if (std::find(kPathways.begin(), kPathways.end(), name) == kPathways.end())
     throw InputError(fmt::format("pathway '{}': expected flow-grid, depth-grid or lines", name));
-  if (name == "flow-grid")
-    throw InputError("the flow-grid pathway needs the optic-flow stages (TV-L1, egomotion, inverse depth), not built "
-                     "yet; use --pathway depth-grid or lines");
 }
 
 void KinectDepthModel::apply(const ImageF& metres, ImageF& out) const {
@@ -35,6 +34,12 @@ match::GridParams grid_params(const daemon::DaemonConfig& c) {
   p.max_range = c.representation.range_m;
   p.z_min = c.representation.band_min_m;
   p.z_max = c.representation.band_max_m;
+  return p;
+}
+
+match::GridParams flow_grid_params(const daemon::DaemonConfig& c) {
+  match::GridParams p = grid_params(c);
+  p.z_min = std::max(p.z_min, c.representation.flow_band_min_m);
   return p;
 }
 
@@ -124,15 +129,24 @@ match::GridMatchParams grid_match_params(const daemon::DaemonConfig& c, bool tra
   return p;
 }
 
-// Current occupancy grid from the frame's metric depth, matched against the goal's grid around the
-// tracked prediction (or over the acquisition window without one).
+// Current occupancy grid from the frame's metric depth (the sensor's, or the optic-flow depth map),
+// matched against the goal's grid around the tracked prediction (or over the acquisition window
+// without one).
+enum class DepthInput { Sensor, Flow };
+
+match::GridMatchParams acquire_params(const daemon::DaemonConfig& c, DepthInput input) {
+  match::GridMatchParams p = grid_match_params(c, false);
+  if (input == DepthInput::Flow) p.max_rotation_deg = c.matcher.flow_rotation_range_deg;
+  return p;
+}
+
 class GridPathwayMatcher final : public daemon::Matcher {
  public:
-  GridPathwayMatcher(std::string name, const daemon::DaemonConfig& c, const match::OccupancyGrid& goal,
-                     std::shared_ptr<GoalTracker> tracker)
-      : name_(std::move(name)), gate_m_(c.controller.gate_m), gate_rad_(deg2rad(c.controller.gate_deg)),
-        camera_(c.camera.intrinsics), mount_(c.camera.mount), params_(grid_params(c)),
-        acquire_(goal, grid_match_params(c, false)), track_(goal, grid_match_params(c, true)),
+  GridPathwayMatcher(std::string name, DepthInput input, const daemon::DaemonConfig& c,
+                     const match::OccupancyGrid& goal, std::shared_ptr<GoalTracker> tracker)
+      : name_(std::move(name)), input_(input), gate_m_(c.controller.gate_m), gate_rad_(deg2rad(c.controller.gate_deg)),
+        camera_(c.camera.intrinsics), mount_(c.camera.mount), params_(input == DepthInput::Flow ? flow_grid_params(c) : grid_params(c)),
+        acquire_(goal, acquire_params(c, input)), track_(goal, grid_match_params(c, true)),
         tracker_(std::move(tracker)) {
     params_.validate();
   }
@@ -140,8 +154,10 @@ class GridPathwayMatcher final : public daemon::Matcher {
 
   daemon::MatchResult match(const daemon::GpuOutput& f, const robot::RobotState& robot) override {
     tracker_->observe(robot);
-    const ImageF& depth = f.sensor_depth_m;
-    if (depth.empty() || !ensure_builder(depth.width(), depth.height())) return {};
+    const bool flow = input_ == DepthInput::Flow;
+    const ImageF& depth = flow ? f.depth_lowres_m : f.sensor_depth_m;
+    if (depth.empty() || !ensure_builder(flow ? f.depth_lowres_intrinsics : camera_.scaled(depth.width(), depth.height())))
+      return {};
     auto grid = builder_->from_depth(depth);
     if (!grid || grid->occupied_count() == 0) return {};
     // The global optimum over the acquisition window, every frame; with a tracked goal also the optimum
@@ -155,7 +171,10 @@ class GridPathwayMatcher final : public daemon::Matcher {
       if (near) {
         const Pose2 d = near->goal_in_current.inverse() * m->goal_in_current;
         const bool elsewhere = std::hypot(d.x, d.y) > gate_m_ || std::abs(d.theta) > gate_rad_;
-        if (!elsewhere || m->score <= near->score + kGlobalMargin || m->confidence < near->confidence) m = std::move(near);
+        // Flow depth aliases: a far view's wrong optimum can win by the margin on several views in a
+        // row, so the flow pathway keeps to the tracked optimum once it has an estimate.
+        if (flow || !elsewhere || m->score <= near->score + kGlobalMargin || m->confidence < near->confidence)
+          m = std::move(near);
       }
     }
     daemon::MatchResult r;
@@ -170,11 +189,12 @@ class GridPathwayMatcher final : public daemon::Matcher {
  private:
   // The builder tabulates rays for one depth image size: made again when the size changes (a source
   // whose depth differs from the camera's size); false when the camera cannot be scaled to it.
-  bool ensure_builder(int w, int h) {
+  bool ensure_builder(const Intrinsics& k) {
+    const int w = k.width, h = k.height;
     if (builder_ && builder_->intrinsics().width == w && builder_->intrinsics().height == h) return true;
     if (failed_size_ == std::pair(w, h)) return false;
     try {
-      builder_.emplace(camera_.scaled(w, h), mount_, params_);
+      builder_.emplace(k, mount_, params_);
       return true;
     } catch (const std::exception& e) {
       spdlog::warn("{}: no occupancy grid for {}x{} depth: {}", name_, w, h, e.what());
@@ -186,6 +206,7 @@ class GridPathwayMatcher final : public daemon::Matcher {
   static constexpr double kGlobalMargin = 0.02;  // normalised score by which the global optimum must win
 
   std::string name_;
+  DepthInput input_;
   double gate_m_, gate_rad_;
   Intrinsics camera_;
   CameraMount mount_;
@@ -204,12 +225,23 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
   p.name = name;
   p.tracker = std::make_shared<GoalTracker>();
   double residual = std::numeric_limits<double>::quiet_NaN();
-  if (name == "depth-grid") {
+  ControllerParams cp = controller_params(config);
+  if (name == "depth-grid" || name == "flow-grid") {
     const GoalGrid* g = goal.grid(name);
     if (!g)
-      throw InputError(fmt::format("goal {}: has no occupancy grid for the depth-grid pathway (it has: {})",
-                                   goal.source.string(), goal.pathways()));
-    p.parts.matcher = std::make_unique<GridPathwayMatcher>(name, config, g->grid, p.tracker);
+      throw InputError(fmt::format("goal {}: has no occupancy grid for the {} pathway (it has: {})",
+                                   goal.source.string(), name, goal.pathways()));
+    const bool flow = name == "flow-grid";
+    p.parts.matcher = std::make_unique<GridPathwayMatcher>(name, flow ? DepthInput::Flow : DepthInput::Sensor, config,
+                                                           g->grid, p.tracker);
+    if (flow) {
+      p.parts.gpu.push_back(std::make_unique<FlowGridExtension>(config));
+      // Optic flow sees depth only while the camera translates: search by creeping forward too.
+      cp.search_speed_mps = config.controller.flow_search_speed_mps;
+      cp.min_confidence = config.controller.flow_min_confidence;
+      cp.gate_frames = config.controller.flow_gate_frames;
+      cp.search_s = config.controller.flow_search_s;
+    }
     residual = g->residual;
   } else {
     if (!goal.lines)
@@ -219,7 +251,7 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
     p.parts.gpu.push_back(std::make_unique<FlfExtension>(flf_params(config)));
     residual = goal.lines->residual;
   }
-  auto controller = std::make_unique<GoToPoseController>(controller_params(config), p.tracker, residual);
+  auto controller = std::make_unique<GoToPoseController>(cp, p.tracker, residual);
   p.controller = controller.get();
   p.parts.controller = std::move(controller);
   return p;
@@ -228,6 +260,7 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
 std::vector<std::unique_ptr<daemon::GpuExtension>> all_gpu_extensions(const daemon::DaemonConfig& config) {
   std::vector<std::unique_ptr<daemon::GpuExtension>> e;
   e.push_back(std::make_unique<FlfExtension>(flf_params(config)));
+  e.push_back(std::make_unique<FlowGridExtension>(config));
   return e;
 }
 
@@ -249,6 +282,14 @@ Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutpu
       g.depth_grid = GoalGrid{std::move(*grid)};
     }
   }
+  if (!first.depth_lowres_m.empty()) {
+    // The optic-flow depth of the goal view: only where the robot drove up to the goal (the depth of a
+    // standing camera is empty).
+    const match::GridBuilder b(first.depth_lowres_intrinsics, config.camera.mount, flow_grid_params(config));
+    auto grid = b.from_depth(first.depth_lowres_m);
+    if (grid && grid->occupied_count() > 0) g.flow_grid = GoalGrid{std::move(*grid)};
+    else spdlog::warn("goal: no optic-flow depth at the goal (drive up to it to record one): no flow-grid goal");
+  }
   if (!first.line_pixels.label.empty()) {
     GoalLines gl;
     gl.lines.lines = detect_goal_lines(config, first);
@@ -256,16 +297,18 @@ Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutpu
     if (gl.lines.lines.size() < 4) spdlog::warn("goal: only {} lines in the view: no line goal", gl.lines.lines.size());
     else g.lines = std::move(gl);
   }
-  if (!g.depth_grid && !g.lines) throw Error("goal: the frame gave no representation (no depth, no lines)");
+  if (!g.depth_grid && !g.flow_grid && !g.lines) throw Error("goal: the frame gave no representation (no depth, no lines)");
   if (second) {
     // The residual of a re-capture at the goal: what the stop rule's "as low as at the goal" means.
-    for (const std::string name : {"depth-grid", "lines"}) {
-      if ((name == "depth-grid" && !g.depth_grid) || (name == "lines" && !g.lines)) continue;
+    for (const std::string name : {"depth-grid", "flow-grid", "lines"}) {
+      const GoalGrid* grid = g.grid(name);
+      if (name == "lines" ? !g.lines : !grid) continue;
       NavPathway p = make_pathway(name, config, g);
       robot::RobotState still;
       const daemon::MatchResult m = p.parts.matcher->match(*second, still);
       const double r = m.valid ? m.residual : std::numeric_limits<double>::quiet_NaN();
-      (name == "depth-grid" ? g.depth_grid->residual : g.lines->residual) = r;
+      if (name == "lines") g.lines->residual = r;
+      else (name == "depth-grid" ? g.depth_grid : g.flow_grid)->residual = r;
     }
   }
   return g;

@@ -88,6 +88,7 @@ struct DaemonConfig {
     double range_m = 10.0;
     double band_min_m = 0.05;
     double band_max_m = 1.5;
+    double flow_band_min_m = 0.15;
     int line_buckets = 8;
     double line_min_length_px = 5.0;
     double line_min_gradient = 10.0;
@@ -95,6 +96,7 @@ struct DaemonConfig {
   struct Matcher {
     std::string method = "grid";  // grid | sme | pmht
     double rotation_range_deg = 45.0;
+    double flow_rotation_range_deg = 25.0;
     double rotation_step_deg = 1.0;
     double min_confidence = 0.1;
     // Grid pathways (nav/pathways.hpp): search windows without and with a tracked goal, kernel, rival.
@@ -132,6 +134,10 @@ struct DaemonConfig {
     double weak_speed_factor = 0.5;
     double search_turn_degps = 10.0;
     double search_range_deg = 20.0;
+    double flow_search_speed_mps = 0.2;
+    double flow_min_confidence = 0.16;
+    int flow_gate_frames = 6;
+    double flow_search_s = 60.0;
     double no_progress_s = 30.0;
     double progress_m = 0.05;
     double timeout_s = 300.0;

@@ -90,6 +90,7 @@ class Daemon {
   std::vector<GpuOutput> outputs_;
   Latest<MotorCommand> commands_;
   Latest<robot::RobotState> odometry_;
+  Latest<robot::RobotState> gpu_odometry_;  // the same, read by the GPU thread
   Waker gpu_waker_, matcher_waker_, motor_waker_;
   std::unique_ptr<MotorLoop> motor_loop_;
   std::unique_ptr<MotorThread> motor_thread_;

@@ -27,6 +27,7 @@
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/daemon/source.hpp"
 #include "mrnav/gpu/frame_ring.hpp"
+#include "mrnav/robot/pioneer.hpp"
 #include "mrnav/vision/image_ops.hpp"
 
 namespace mrnav::daemon {
@@ -62,7 +63,8 @@ struct GpuOutput {
   std::vector<gpu::StageTime> gpu_stages;  // GPU time per marked stage (empty without timestamps)
   double gpu_ms = 0.0;          // sum of gpu_stages
   // --- extensions (flow / egomotion / inverse depth / line pixels)
-  ImageF depth_lowres_m;               // low-resolution metric depth from optic flow
+  ImageF depth_lowres_m;               // low-resolution metric depth from optic flow (0 = unknown)
+  Intrinsics depth_lowres_intrinsics;  // of depth_lowres_m
   std::vector<float> column_depth_m;   // per-column nearest obstacle depth within the height band
   // Fast Line Finder per-pixel stage at the working size (match::FlfPixelView's layout): per pixel a
   // label word (bits 0-7 bucket in partition A, 8-15 in B, 0xFF none) and the gradient (gx, gy).
@@ -81,6 +83,7 @@ struct GpuFrame {
   const Pyramid* previous = nullptr; // the frame before, nullptr on the first frame
   const Frame* frame = nullptr;      // the CPU frame (sensor depth, original size)
   const Intrinsics* intrinsics = nullptr;  // of level 0
+  const robot::RobotState* robot = nullptr;  // the newest odometry when the frame was processed, or null
 };
 
 class GpuExtension {
@@ -105,8 +108,10 @@ class GpuStage {
   GpuStage& operator=(const GpuStage&) = delete;
 
   // Runs the frame through the GPU and fills `out`. An error (device lost, GPU stalled, a frame with no
-  // pixels) is returned, never thrown.
-  std::expected<void, std::string> process(const Frame& frame, GpuOutput& out);
+  // pixels) is returned, never thrown. `robot`: the newest odometry, for extensions that use it (the
+  // optic-flow pathway's scale); null when there is none.
+  std::expected<void, std::string> process(const Frame& frame, GpuOutput& out,
+                                           const robot::RobotState* robot = nullptr);
 
   const PyramidShape& shape() const { return shape_; }
   const std::vector<LevelSize>& sizes() const { return sizes_; }

@@ -56,6 +56,9 @@ class MotorLoop {
     int64_t next_ns = 0;  // run step() again by then (earlier when input arrives)
   };
   Step step(int64_t now_ns);
+  // A second odometry mailbox (its own reader: the GPU thread, for the optic-flow pathway's scale),
+  // written with the first. Setup only.
+  void also_publish_odometry(Latest<robot::RobotState>* second) { odometry2_ = second; }
   // Stops the robot, then STOP and CLOSE. Returns false if the link failed on the way.
   bool shutdown(int64_t now_ns);
 
@@ -77,6 +80,7 @@ class MotorLoop {
   robot::Pioneer& robot_;
   Latest<MotorCommand>& commands_;
   Latest<robot::RobotState>& odometry_;
+  Latest<robot::RobotState>* odometry2_ = nullptr;
   MotorOptions options_;
   Profile* profile_;
   std::atomic<uint32_t> faults_{0};

@@ -71,7 +71,9 @@ struct ControllerParams {
   double weak_speed_factor = 0.5;
   double search_turn_radps = deg2rad(10.0);
   double search_range_rad = deg2rad(20.0);
+  double search_speed_mps = 0.0;  // forward speed while searching (the flow-grid pathway's flow_search_speed)
   double no_progress_s = 30.0;
+  double search_s = 30.0;  // give up after this long without a goal estimate
   double progress_m = 0.05;
   double timeout_s = 300.0;
 };

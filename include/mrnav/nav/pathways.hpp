@@ -7,9 +7,9 @@
 //               quantisation and the same table) -> GridBuilder -> occupancy grid -> GridMatcher
 //   lines       Fast Line Finder (per-pixel stage on the GPU as the FlfExtension, grouping on the CPU)
 //               -> structure mapping / PMHT against the goal's lines -> image similarity -> pose
-//   flow-grid   TV-L1 -> egomotion -> inverse depth -> occupancy grid: the same GridPathwayMatcher fed
-//               by GpuOutput::column_depth_m / depth_lowres_m from the optic-flow GPU extensions. Those
-//               stages are not in this build; asking for it is an InputError that says so.
+//   flow-grid   TV-L1 -> egomotion -> inverse depth -> occupancy grid: the same grid matcher fed by
+//               GpuOutput::depth_lowres_m from FlowGridExtension (nav/flow_grid.hpp); its controller
+//               searches creeping forward (controller.flow_search_speed_mps), since flow needs motion
 //
 // Grid matching is centred on the tracked goal (GoalTracker's prediction for the frame's capture
 // time) with a narrow window; without an estimate it searches the wide acquisition window.
@@ -38,7 +38,7 @@ namespace mrnav::nav {
 
 // Names accepted by --pathway and pipeline.pathway.
 inline const std::vector<std::string> kPathways = {"flow-grid", "depth-grid", "lines"};
-// Throws InputError for an unknown name, and for flow-grid (its stages are not built yet).
+// Throws InputError for an unknown name.
 void check_pathway(const std::string& name);
 
 // What a Kinect would make of metric depth: metres -> the nearest raw 11-bit value
@@ -56,6 +56,9 @@ class KinectDepthModel {
 
 // The config's [representation] / [matcher] values as the match library's parameters.
 match::GridParams grid_params(const daemon::DaemonConfig& config);
+// The same for optic-flow depth: the band starts at representation.flow_band_min_m at least (the floor
+// near the focus of expansion, where flow depth is poorest, must not rise into the band).
+match::GridParams flow_grid_params(const daemon::DaemonConfig& config);
 match::FlfParams flf_params(const daemon::DaemonConfig& config);
 
 // GPU extension: the FLF per-pixel stage on level 0 of this frame's pyramid, into
@@ -83,7 +86,7 @@ struct NavPathway {
   std::shared_ptr<GoalTracker> tracker;
 };
 
-// Throws InputError: unknown pathway, flow-grid, or a goal without this pathway's representation.
+// Throws InputError: unknown pathway, or a goal without this pathway's representation.
 NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& config, const Goal& goal);
 
 // The GPU extensions every pathway needs (for recording a goal of all of them at once).

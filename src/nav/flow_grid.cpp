@@ -1,0 +1,285 @@
+#include "mrnav/nav/flow_grid.hpp"
+
+#include <array>
+#include <cmath>
+#include <cstring>
+
+#include <fmt/core.h>
+#include <spdlog/spdlog.h>
+
+#include "mrnav/core/error.hpp"
+#include "mrnav/ego/bases.hpp"
+#include "mrnav/ego/pipeline.hpp"
+#include "mrnav/gpu/buffer.hpp"
+#include "mrnav/gpu/commands.hpp"
+#include "mrnav/match/grid.hpp"
+#include "mrnav/nav/pathways.hpp"
+#include "mrnav/vision/image_ops.hpp"
+#include "mrnav/vision/tvl1.hpp"
+
+namespace mrnav::nav {
+
+vision::TvL1Params flow_params(const daemon::DaemonConfig& config) {
+  const auto& f = config.flow;
+  vision::TvL1Params p = vision::TvL1Params::preset(f.preset);
+  if (f.zoom) p.zoom = *f.zoom;
+  if (f.lambda) p.lambda = *f.lambda;
+  if (f.tau) p.tau = *f.tau;
+  if (f.theta) p.theta = *f.theta;
+  if (f.epsilon) p.epsilon = *f.epsilon;
+  if (f.scales) p.scales = *f.scales;
+  if (f.warps) p.warps = {*f.warps};
+  if (f.iterations) p.iterations = {*f.iterations};
+  if (f.median) p.median_radius = *f.median;
+  p.normalize = false;  // a stream's frames share one grey scale
+  p.validate();
+  return p;
+}
+
+namespace {
+
+ego::PipelineParams ego_params(const daemon::DaemonConfig& c) {
+  ego::PipelineParams p;
+  p.method = ego::MotionMethod::Flow;
+  p.estimate_both = false;  // the frame path runs only the estimate it uses
+  const ego::Robust robust = c.ego.robust == "tukey" ? ego::Robust::Tukey
+                             : c.ego.robust == "huber" ? ego::Robust::Huber
+                                                       : ego::Robust::LeastSquares;
+  p.gradients.robust = robust;
+  p.flow_fit.robust = robust;
+  if (c.ego.irls_iterations > 0) p.flow_fit.iterations = c.ego.irls_iterations;
+  p.fused_basis = c.ego.fusion;
+  // The depth map at the depth grid's resolution (160x120 at 320x240): an occupancy cell 8 m away is
+  // one pixel of it, so a coarser map would leave far cells with a single vote.
+  p.depth.lowres_factor = 1;
+  p.depth.lowres_min_valid = 1;
+  return p;
+}
+
+// Robot odometry over the last few seconds: SIP poses with their velocities, interpolated between
+// SIPs and extrapolated (constant twist) up to kExtrapolateNs past the newest.
+class OdometryHistory {
+ public:
+  void observe(const robot::RobotState& s) {
+    if (s.sips == 0 || s.sips == last_sips_) return;
+    last_sips_ = s.sips;
+    samples_[count_ % kSize] = s;
+    ++count_;
+  }
+  std::optional<Pose2> at(int64_t t) const {
+    if (count_ == 0) return std::nullopt;
+    const size_t n = std::min(count_, kSize);
+    const robot::RobotState& newest = samples_[(count_ - 1) % kSize];
+    if (t >= newest.t_ns) {
+      const double dt = double(t - newest.t_ns) * 1e-9;
+      if (dt > kExtrapolateNs * 1e-9) return std::nullopt;
+      const Pose2& p = newest.odometry;
+      const double th = p.theta + 0.5 * newest.w_radps * dt;  // midpoint heading of the arc
+      return Pose2{p.x + newest.v_mps * dt * std::cos(th), p.y + newest.v_mps * dt * std::sin(th),
+                   wrap_angle(p.theta + newest.w_radps * dt)};
+    }
+    for (size_t k = 1; k < n; ++k) {
+      const robot::RobotState& b = samples_[(count_ - k) % kSize];
+      const robot::RobotState& a = samples_[(count_ - k - 1) % kSize];
+      if (t < a.t_ns) continue;
+      const double s = b.t_ns > a.t_ns ? double(t - a.t_ns) / double(b.t_ns - a.t_ns) : 1.0;
+      const Pose2& pa = a.odometry;
+      const Pose2& pb = b.odometry;
+      return Pose2{pa.x + s * (pb.x - pa.x), pa.y + s * (pb.y - pa.y), wrap_angle(pa.theta + s * wrap_angle(pb.theta - pa.theta))};
+    }
+    return std::nullopt;  // older than the history
+  }
+
+ private:
+  static constexpr size_t kSize = 64;                  // 6.4 s of SIPs at 10 per second
+  static constexpr int64_t kExtrapolateNs = 500'000'000;  // a SIP is due every 100 ms
+  std::array<robot::RobotState, kSize> samples_{};
+  size_t count_ = 0;
+  uint64_t last_sips_ = 0;
+};
+
+// Which fused pixels may count as obstacles. A point's height above the floor comes from its depth,
+// and a floor pixel whose depth is too short by a fraction e sits at e times the camera height above the
+// floor: with the camera 0.4 m up, 40% short puts it in a 0.15 m band, and near the focus of expansion
+// flow depth is that poor. So a pixel counts only where its height is in the band at both ends of its
+// kSigmas interval of inverse depth (rho +- k sigma): confidently off the floor, not only on average.
+//
+// And flow smooths across occlusion boundaries, so the depth there lies between the near and the far
+// surface: points in the air behind every edge, in the band, that an occupancy grid would take for
+// obstacles. A pixel is kept only where its four neighbours are kept and within kEdgeRel of it
+// (relative); this also drops isolated pixels.
+constexpr double kSigmas = 2.0;
+constexpr float kEdgeRel = 0.05f;
+
+void obstacle_depth(const ego::DepthState& state, const Intrinsics& k, const CameraMount& mount,
+                    const ego::Confident& confident, double band_lo, double band_hi, ImageF& scratch, ImageF& out) {
+  const int w = k.width, h = k.height;
+  if (scratch.width() != w || scratch.height() != h) scratch = ImageF(w, h);
+  if (out.width() != w || out.height() != h) out = ImageF(w, h);
+  const Eigen::Isometry3d t = mount.robot_from_camera();
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const Eigen::Vector4f& e = state[size_t(y) * w + x];
+      float z = 0.0f;
+      if (confident(e)) {
+        const double rho = e[0], sigma = std::sqrt(std::max(0.0f, e[1]));
+        const double near_z = 1.0 / (rho + kSigmas * sigma);
+        const double far_z = rho > kSigmas * sigma ? 1.0 / (rho - kSigmas * sigma) : 1e6;
+        const Eigen::Vector3d ray = k.ray(x, y);
+        const double h_near = (t * (near_z * ray)).z(), h_far = (t * (far_z * ray)).z();
+        if (std::min(h_near, h_far) >= band_lo && std::max(h_near, h_far) <= band_hi) z = float(1.0 / rho);
+      }
+      scratch(x, y) = z;
+    }
+  }
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const float z = scratch(x, y);
+      bool keep = z > 0.0f && x > 0 && y > 0 && x + 1 < w && y + 1 < h;
+      if (keep) {
+        for (const float n : {scratch(x - 1, y), scratch(x + 1, y), scratch(x, y - 1), scratch(x, y + 1)})
+          keep = keep && n > 0.0f && std::abs(n - z) <= kEdgeRel * z;
+      }
+      out(x, y) = keep ? z : 0.0f;
+    }
+  }
+}
+
+}  // namespace
+
+struct FlowGridExtension::State {
+  State(gpu::Context& ctx, int w, int h, const vision::TvL1Params& fp, const CameraFile& camera, ego::Bases bases,
+        const ego::PipelineParams& ep)
+      : ops(ctx), flow(ctx, ops, w, h, fp), pipe(ctx, ops, camera, std::move(bases), ep), image(w, h), field(w, h) {}
+  vision::ImageOps ops;
+  vision::TvL1Flow flow;
+  ego::EgoPipeline pipe;
+  ImageF image;
+  FlowField field;
+  gpu::Buffer image_back, u_back, v_back;  // readback copies where device memory is not mapped
+  bool mapped = true;
+  bool pair = false;  // this frame's record() recorded a flow
+  int64_t previous_t_ns = 0;
+  OdometryHistory odometry;
+  bool warned = false;
+  CameraMount mount;
+  ImageF scratch;
+};
+
+FlowGridExtension::FlowGridExtension(const daemon::DaemonConfig& config)
+    : config_(config), flow_params_(flow_params(config)) {}
+
+FlowGridExtension::~FlowGridExtension() = default;
+
+void FlowGridExtension::setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t) {
+  const int w = sizes.at(0).width, h = sizes.at(0).height;
+  CameraFile camera;
+  camera.intrinsics = config_.camera.intrinsics.scaled(w, h);
+  camera.mount = config_.camera.mount;
+  ego::Bases bases = config_.ego.bases.empty() ? ego::prior_bases(camera.intrinsics, camera.mount)
+                                               : ego::load_bases(config_.ego.bases, camera.intrinsics);
+  s_ = std::make_unique<State>(ctx, w, h, flow_params_, camera, std::move(bases), ego_params(config_));
+  s_->mount = camera.mount;
+  const size_t bytes = size_t(w) * size_t(h) * sizeof(float);
+  s_->mapped = s_->flow.u().mapped() != nullptr;
+  if (!s_->mapped) {
+    s_->image_back = gpu::Buffer(ctx, bytes, gpu::MemoryUse::Readback);
+    s_->u_back = gpu::Buffer(ctx, bytes, gpu::MemoryUse::Readback);
+    s_->v_back = gpu::Buffer(ctx, bytes, gpu::MemoryUse::Readback);
+  }
+  spdlog::info("flow-grid: TV-L1 {}x{} (preset {}), egomotion from the flow, scale from {}", w, h,
+               config_.flow.preset, config_.ego.scale == "odometry" ? "odometry" : "the bases");
+}
+
+void FlowGridExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) {
+  State& s = *s_;
+  const gpu::Buffer& level0 = frame.current->levels[0];
+  s.pair = s.flow.record_frame(cmd, level0);  // marks "pyramid" (its own) and "flow"
+  if (s.mapped) {
+    // the flow written by TV-L1 (and level 0 by the GPU stage), read by the CPU after the fence
+    cmd.barrier(gpu::Hazard::ComputeToHost);
+    return;
+  }
+  const size_t bytes = s.image.bytes();
+  // level 0 and the flow written by compute shaders, read by the copies to the readback buffers
+  cmd.barrier(gpu::Hazard::ComputeToTransfer);
+  cmd.copy(level0, s.image_back, bytes);
+  if (s.pair) {
+    cmd.copy(s.flow.u(), s.u_back, bytes);
+    cmd.copy(s.flow.v(), s.v_back, bytes);
+  }
+  // the readback buffers written by the copies, read by the CPU after the fence
+  cmd.barrier(gpu::Hazard::TransferToHost);
+}
+
+void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput& out) {
+  State& s = *s_;
+  const size_t bytes = s.image.bytes();
+  std::memcpy(s.image.data(), (s.mapped ? frame.current->levels[0] : s.image_back).mapped(), bytes);
+  if (frame.robot) s.odometry.observe(*frame.robot);
+
+  ego::PairExtras extras;
+  last_ = {};
+  last_.pair = s.pair;
+  if (s.pair) {
+    std::memcpy(s.field.u.data(), (s.mapped ? s.flow.u() : s.u_back).mapped(), bytes);
+    std::memcpy(s.field.v.data(), (s.mapped ? s.flow.v() : s.v_back).mapped(), bytes);
+    extras.flow = &s.field;
+    if (config_.ego.scale == "odometry") {
+      const auto a = s.odometry.at(s.previous_t_ns);
+      const auto b = s.odometry.at(frame.stamp.t_ns);
+      if (a && b) {
+        // The camera's displacement: its position on the robot moves with the robot's turn as well.
+        const Eigen::Vector2d mount(s.mount.forward, 0.0);
+        extras.distance = ((*b) * mount - (*a) * mount).norm();
+        last_.metric_from_odometry = true;
+        last_.distance_m = *extras.distance;
+      }
+    }
+  }
+  s.previous_t_ns = frame.stamp.t_ns;
+
+  auto r = s.pipe.push(s.image, extras);
+  if (!r) {
+    if (!s.warned) spdlog::warn("flow-grid: the egomotion and depth stage failed: {}", r.error().what);
+    s.warned = true;
+    out.depth_lowres_m = ImageF();
+    out.column_depth_m.clear();
+    return;
+  }
+  if (*r) {
+    const ego::PairResult& p = **r;
+    last_.depth_updated = p.depth_updated;
+    if (p.ego_gpu_ms > 0) out.gpu_stages.push_back({"egomotion", p.ego_gpu_ms});
+    for (const auto& t : p.depth_stages) out.gpu_stages.push_back(t);
+    out.gpu_ms = 0.0;
+    for (const auto& t : out.gpu_stages) out.gpu_ms += t.gpu_ms;
+  }
+  const ego::DepthOutputs o = s.pipe.depth().outputs();
+  const match::GridParams band = flow_grid_params(config_);
+  obstacle_depth(s.pipe.depth().fused(), s.pipe.depth().intrinsics(), s.mount, s.pipe.depth().params().confident,
+                 band.z_min, band.z_max, s.scratch, out.depth_lowres_m);
+  out.depth_lowres_intrinsics = s.pipe.depth().intrinsics();
+  out.column_depth_m.resize(o.columns.size());
+  for (size_t i = 0; i < o.columns.size(); ++i) {
+    // GridBuilder's column convention: forward distance from the camera along the robot's x axis.
+    const Eigen::Vector4f& c = o.columns[i];
+    out.column_depth_m[i] = c[0] > 0.0f ? std::max(0.0f, c[1] - float(s.mount.forward)) : 0.0f;
+  }
+}
+
+FlowField FlowGridExtension::flow() const { return s_ ? s_->field : FlowField(); }
+
+FlowField FlowGridExtension::translational_flow() const {
+  return s_ ? s_->pipe.depth().translational_flow() : FlowField();
+}
+
+ImageF FlowGridExtension::inverse_depth() const {
+  if (!s_) return ImageF();
+  const ImageF depth = s_->pipe.depth().fused_depth();
+  ImageF rho(depth.width(), depth.height());
+  for (size_t i = 0; i < depth.size(); ++i) rho[i] = depth[i] > 0.0f ? 1.0f / depth[i] : 0.0f;
+  return rho;
+}
+
+}  // namespace mrnav::nav
