@@ -1,4 +1,4 @@
 mrnav_add_library(mrnav_nav
-  SOURCES controller.cpp goal.cpp pathways.cpp line_pathway.cpp mission.cpp plot.cpp
+  SOURCES controller.cpp goal.cpp pathways.cpp line_pathway.cpp line_registration.cpp mission.cpp plot.cpp
   PUBLIC mrnav_daemon mrnav_match mrnav_sim mrnav_core
   PRIVATE opencv_core opencv_imgproc)

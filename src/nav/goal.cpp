@@ -79,6 +79,27 @@ double residual_of(const Fields& f) {
   return f.has("residual") ? f.number("residual", 0.0, 1e6) : std::numeric_limits<double>::quiet_NaN();
 }
 
+// [[z1, z2] or null, ...], one per goal line, depths in (0, 100] m.
+std::vector<EndDepths> end_depths_of(const json& a, const std::string& where, size_t lines) {
+  if (!a.is_array() || a.size() != lines)
+    throw InputError(fmt::format("{}: expected an array of {} entries (one per line), [z1, z2] or null", where, lines));
+  std::vector<EndDepths> out;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const json& e = a[i];
+    if (e.is_null()) {
+      out.push_back({std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::quiet_NaN()});
+      continue;
+    }
+    if (!e.is_array() || e.size() != 2 || !e[0].is_number() || !e[1].is_number())
+      throw InputError(fmt::format("{}[{}]: expected [z1, z2] in metres or null", where, i));
+    const double z1 = e[0].get<double>(), z2 = e[1].get<double>();
+    if (!(z1 > 0 && z1 <= 100 && z2 > 0 && z2 <= 100))
+      throw InputError(fmt::format("{}[{}]: [{}, {}]: depths must lie in (0, 100] m", where, i, z1, z2));
+    out.push_back({float(z1), float(z2)});
+  }
+  return out;
+}
+
 Goal load_recorded(const fs::path& path, const json& j) {
   const std::string src = path.string();
   const Fields top(j, src, {"format", "version", "pose", "camera", "view", "pathways"});
@@ -118,8 +139,10 @@ Goal load_recorded(const fs::path& path, const json& j) {
     (std::string(name) == "depth-grid" ? g.depth_grid : g.flow_grid) = std::move(gg);
   }
   if (ps.has("lines")) {
-    const Fields e(j["pathways"]["lines"], ps.where("lines"), {"lines", "residual"});
-    g.lines = GoalLines{match::read_lines_json(file(e.string("lines"))), residual_of(e)};
+    const Fields e(j["pathways"]["lines"], ps.where("lines"), {"lines", "residual", "end_depths_m"});
+    g.lines = GoalLines{match::read_lines_json(file(e.string("lines"))), residual_of(e), {}};
+    if (e.has("end_depths_m")) g.lines->end_depths = end_depths_of(j["pathways"]["lines"]["end_depths_m"],
+                                                                   e.where("end_depths_m"), g.lines->lines.lines.size());
   }
   if (!g.depth_grid && !g.flow_grid && !g.lines) throw InputError(src + ": pathways: no representation recorded");
   return g;
@@ -151,7 +174,7 @@ Goal load_goal(const fs::path& path, double advice_cell_m) {
   g.source = path;
   if (j.is_object() && j.contains("lines")) {
     g.kind = "advice-lines";
-    g.lines = GoalLines{match::parse_lines_json(j.dump(), path.string())};
+    g.lines = GoalLines{match::parse_lines_json(j.dump(), path.string()), std::numeric_limits<double>::quiet_NaN(), {}};
     return g;
   }
   if (j.is_object() && j.contains("image")) {
@@ -207,6 +230,15 @@ void save_goal(const fs::path& path, const Goal& goal) {
     match::write_lines_json(dir / name, goal.lines->lines.lines, goal.lines->lines.width, goal.lines->lines.height);
     json e = {{"lines", name}};
     residual(e, goal.lines->residual);
+    if (!goal.lines->end_depths.empty()) {
+      if (goal.lines->end_depths.size() != goal.lines->lines.lines.size())
+        throw Error(fmt::format("goal {}: {} line end depths for {} lines", path.string(), goal.lines->end_depths.size(),
+                                goal.lines->lines.lines.size()));
+      json d = json::array();
+      for (const EndDepths& z : goal.lines->end_depths)
+        d.push_back(std::isfinite(z[0]) && std::isfinite(z[1]) ? json{z[0], z[1]} : json(nullptr));
+      e["end_depths_m"] = std::move(d);
+    }
     j["pathways"]["lines"] = std::move(e);
   }
   if (j["pathways"].empty()) throw Error(fmt::format("goal {}: nothing to save (no representation)", path.string()));

@@ -3,9 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
-#include <Eigen/Dense>
+#include <fmt/core.h>
 #include <spdlog/spdlog.h>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/match/flf.hpp"
 #include "mrnav/match/pmht.hpp"
 #include "mrnav/match/sme.hpp"
@@ -23,95 +24,10 @@ std::optional<Eigen::Vector2d> floor_point(double u, double v, const Intrinsics&
   return p;
 }
 
-std::vector<FloorSegment> floor_segments(std::span<const match::Line> lines, const Intrinsics& k,
-                                         const CameraMount& mount, double max_range_m) {
-  std::vector<FloorSegment> out;
-  for (size_t i = 0; i < lines.size(); ++i) {
-    const auto a = floor_point(lines[i].x1, lines[i].y1, k, mount, max_range_m);
-    const auto b = floor_point(lines[i].x2, lines[i].y2, k, mount, max_range_m);
-    if (a && b && (*b - *a).norm() > 1e-3) out.push_back({*a, *b, int(i)});
-  }
-  return out;
-}
-
-std::optional<FloorFit> fit_floor(std::span<const FloorSegment> goal, std::span<const FloorSegment> current,
-                                  std::span<const std::pair<int, int>> pairs, const Pose2& start) {
-  // Pairs of (goal segment, current segment) indices into the two spans. Minimise over T = T_GC the
-  // squared distances of the current segment's ends, mapped by T, to the goal segment's line, with
-  // Huber weights, then drop pairs far from the fit and solve again.
-  struct Pair {
-    Eigen::Vector2d n;  // goal line normal
-    double d;           // goal line offset: n . x = d
-    Eigen::Vector2d a, b;  // current segment ends
-    double dir;         // goal line direction (mod pi), for the direction check
-    bool in = true;
-  };
-  std::vector<Pair> ps;
-  for (auto [gi, ci] : pairs) {
-    const FloorSegment& g = goal[size_t(gi)];
-    const FloorSegment& c = current[size_t(ci)];
-    const Eigen::Vector2d u = (g.b - g.a).normalized();
-    const Eigen::Vector2d n(-u.y(), u.x());
-    ps.push_back({n, n.dot(g.a), c.a, c.b, std::fmod(std::atan2(u.y(), u.x()) + kPi, kPi)});
-  }
-  Pose2 t = start;
-  constexpr double kHuber = 0.05;  // m
-  auto residuals = [&](const Pair& p, const Pose2& pose, double& ra, double& rb) {
-    ra = p.n.dot(pose * p.a) - p.d;
-    rb = p.n.dot(pose * p.b) - p.d;
-  };
-  for (int round = 0; round < 3; ++round) {
-    for (int it = 0; it < 10; ++it) {
-      Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
-      Eigen::Vector3d g = Eigen::Vector3d::Zero();
-      const double c = std::cos(t.theta), s = std::sin(t.theta);
-      for (const Pair& p : ps) {
-        if (!p.in) continue;
-        for (const Eigen::Vector2d* q : {&p.a, &p.b}) {
-          const Eigen::Vector2d x = t * *q;
-          const double r = p.n.dot(x) - p.d;
-          const Eigen::Vector2d dx_dth(-s * q->x() - c * q->y(), c * q->x() - s * q->y());
-          const Eigen::Vector3d j(p.n.x(), p.n.y(), p.n.dot(dx_dth));
-          const double w = std::abs(r) <= kHuber ? 1.0 : kHuber / std::abs(r);
-          h += w * j * j.transpose(), g += w * j * r;
-        }
-      }
-      if (h.determinant() < 1e-9) return std::nullopt;
-      const Eigen::Vector3d step = -h.ldlt().solve(g);
-      t = Pose2{t.x + step.x(), t.y + step.y(), wrap_angle(t.theta + step.z())};
-      if (step.head<2>().norm() < 1e-5 && std::abs(step.z()) < 1e-6) break;
-    }
-    // Keep the pairs whose ends lie within max(5 cm, 3 x the median) of their goal line.
-    std::vector<double> rms;
-    for (const Pair& p : ps) {
-      double ra, rb;
-      residuals(p, t, ra, rb);
-      rms.push_back(std::sqrt(0.5 * (ra * ra + rb * rb)));
-    }
-    std::vector<double> sorted = rms;
-    std::nth_element(sorted.begin(), sorted.begin() + ptrdiff_t(sorted.size() / 2), sorted.end());
-    const double limit = std::max(0.05, 3.0 * sorted[sorted.size() / 2]);
-    for (size_t i = 0; i < ps.size(); ++i) ps[i].in = rms[i] <= limit;
-  }
-  FloorFit f;
-  f.current_in_goal = t;
-  double dmin = kPi, dmax = 0, sum = 0;
-  for (const Pair& p : ps) {
-    if (!p.in) continue;
-    ++f.inliers;
-    double ra, rb;
-    residuals(p, t, ra, rb);
-    sum += 0.5 * (ra * ra + rb * rb);
-    dmin = std::min(dmin, p.dir), dmax = std::max(dmax, p.dir);
-  }
-  f.pairs = int(ps.size());
-  if (f.inliers < 3) return std::nullopt;
-  // Two directions at least (else the translation along the lines is free): the spread of directions
-  // mod pi, measured both ways round.
-  const double spread = std::min(dmax - dmin, kPi - (dmax - dmin));
-  f.direction_spread = spread;
-  f.rms_m = std::sqrt(sum / f.inliers);
-  return f;
+LineRegParams line_reg_params(const daemon::DaemonConfig& config) {
+  LineRegParams p;
+  p.floor_range_m = config.matcher.line_floor_range_m;
+  return p;
 }
 
 namespace {
@@ -121,35 +37,89 @@ void keep_longest(match::LineSet& lines, int n) {
   if (int(lines.size()) > n) lines.resize(size_t(n));
 }
 
+// The camera the goal's lines were seen with: the recorded one, else the configured camera at the line
+// file's image size.
+std::optional<Intrinsics> goal_camera(const daemon::DaemonConfig& c, const Goal& goal) {
+  if (goal.intrinsics) return goal.intrinsics;
+  if (goal.lines && goal.lines->lines.width > 0 && goal.lines->lines.height > 0)
+    return c.camera.intrinsics.scaled(goal.lines->lines.width, goal.lines->lines.height);
+  return std::nullopt;
+}
+
+constexpr int kMinLifted = 6;   // fewer goal lines in 3D than this: the similarity fallback
+// The registration reads every current line up to this many (the longest): far from the goal its lines
+// are short and would not be among the longest line_max_lines of the current view.
+constexpr int kMaxCurrentLines = 400;
+constexpr int kLostFrames = 5;  // tracking failed on this many frames in a row: search again
+
+// Quality of a registration in [0, 1]: enough of the visible goal lines explained, by enough lines.
+double fit_quality(const LineRegFit& f) {
+  return std::min(1.0, f.coverage / 0.5) * std::min(1.0, f.matched / 8.0);
+}
+
 class LineMatcher final : public daemon::Matcher {
  public:
-  LineMatcher(const daemon::DaemonConfig& c, const GoalLines& goal, const std::optional<Intrinsics>& goal_camera,
-              std::shared_ptr<GoalTracker> tracker)
-      : config_(c), flf_(flf_params(c)), goal_(goal.lines.lines), tracker_(std::move(tracker)) {
+  LineMatcher(const daemon::DaemonConfig& c, const Goal& goal, std::shared_ptr<GoalTracker> tracker)
+      : config_(c), flf_(flf_params(c)), reg_params_(line_reg_params(c)), goal_(goal.lines->lines.lines),
+        goal_3d_(goal_lines_3d(c, goal)), tracker_(std::move(tracker)) {
     keep_longest(goal_, c.matcher.line_max_lines);
     sme_.assume_small_rotation = true;  // a ground robot's camera does not roll
-    // The goal's lines on the floor need the camera they were seen with: the recorded one, else the
-    // configured camera at the line file's image size.
-    if (goal_camera) goal_k_ = *goal_camera;
-    else if (goal.lines.width > 0 && goal.lines.height > 0) goal_k_ = c.camera.intrinsics.scaled(goal.lines.width, goal.lines.height);
-    if (goal_k_) goal_floor_ = floor_segments(goal_, *goal_k_, c.camera.mount, c.matcher.line_floor_range_m);
+    if (int(goal_3d_.size()) < kMinLifted)
+      spdlog::info("lines: {} of the goal's {} lines in 3D (no depth, not on the floor): the image similarity "
+                   "alone, valid within about a metre of the goal",
+                   goal_3d_.size(), goal_.size());
   }
-  const char* name() const override { return "lines (FLF, SME/PMHT, floor fit)"; }
+  const char* name() const override { return "lines (FLF, pose-space EM / SME-PMHT)"; }
 
   daemon::MatchResult match(const daemon::GpuOutput& f, const robot::RobotState& robot) override {
     tracker_->observe(robot);
     const auto& lp = f.line_pixels;
     if (lp.label.empty()) return {};
     grouper_.run(match::FlfPixelView{lp.width, lp.height, lp.label, lp.grad}, flf_, current_);
-    keep_longest(current_, config_.matcher.line_max_lines);
+    keep_longest(current_, kMaxCurrentLines);
     if (current_.size() < 4) return {};
+    const auto prediction = tracker_->goal_in_robot_at(f.stamp.t_ns);
+    if (int(goal_3d_.size()) < kMinLifted) {
+      if (int(current_.size()) > config_.matcher.line_max_lines) current_.resize(size_t(config_.matcher.line_max_lines));
+      return match_similarity(f.intrinsics, prediction);
+    }
+
     const Intrinsics& k = f.intrinsics;
+    if (!reg_ || reg_->intrinsics().width != k.width || reg_->intrinsics().height != k.height || reg_->intrinsics().fx != k.fx)
+      reg_.emplace(goal_3d_, k, config_.camera.mount, reg_params_);
+
+    std::optional<LineRegFit> fit;
+    double confidence = 0.0;
+    if (prediction) {
+      fit = reg_->register_from(current_, *prediction);
+      if (fit) confidence = fit_quality(*fit);
+      lost_ = confidence >= config_.matcher.min_confidence ? 0 : lost_ + 1;
+    }
+    if (!prediction || (lost_ >= kLostFrames && lost_ % kLostFrames == 0)) {
+      if (auto s = reg_->search(current_); s && (!fit || s->confidence * fit_quality(*s) > confidence)) {
+        fit = s;
+        confidence = s->confidence * fit_quality(*s);
+      }
+    }
+    if (!fit) return {};
+    daemon::MatchResult r;
+    r.valid = true;
+    r.goal_in_robot = fit->goal_in_robot;
+    r.confidence = confidence;
+    r.correspondences = fit->matched;
+    r.overlap = fit->coverage;
+    r.residual = fit->rms_px;
+    return r;
+  }
+
+ private:
+  // The image similarity alone (the goal has too few lines in 3D).
+  daemon::MatchResult match_similarity(const Intrinsics& k, const std::optional<Pose2>& prediction) {
     const CameraMount& mount = config_.camera.mount;
     const double depth = config_.matcher.line_scene_depth_m;
-    const auto prediction = tracker_->goal_in_robot_at(f.stamp.t_ns);
-    match::LineMatch m = prediction
-                             ? match::match_pmht(goal_, current_, match::image_similarity_from_pose(*prediction, k, mount, depth))
-                             : match::match_lines(goal_, current_, sme_);
+    const match::LineMatch m =
+        prediction ? match::match_pmht(goal_, current_, match::image_similarity_from_pose(*prediction, k, mount, depth))
+                   : match::match_lines(goal_, current_, sme_);
     const auto& s = m.goal_to_current;
     if (std::abs(rad2deg(s.theta)) > config_.matcher.line_max_rotation_deg || !(s.scale > 0.05 && s.scale < 5.0))
       return {};
@@ -158,32 +128,8 @@ class LineMatcher final : public daemon::Matcher {
     r.confidence = m.confidence;
     r.correspondences = int(m.correspondences.size());
     r.residual = m.residual_px;
-
-    // The ground plane where the lines allow: matched lines on the floor in both views.
-    if (goal_k_ && !goal_floor_.empty()) {
-      current_floor_ = floor_segments(current_, k, mount, config_.matcher.line_floor_range_m);
-      pairs_.clear();
-      for (const auto& c : m.correspondences) {
-        if (c.weight < 0.5) continue;
-        const auto gi = std::find_if(goal_floor_.begin(), goal_floor_.end(), [&](const FloorSegment& x) { return x.line == c.goal; });
-        const auto ci = std::find_if(current_floor_.begin(), current_floor_.end(), [&](const FloorSegment& x) { return x.line == c.current; });
-        if (gi != goal_floor_.end() && ci != current_floor_.end())
-          pairs_.emplace_back(int(gi - goal_floor_.begin()), int(ci - current_floor_.begin()));
-      }
-      const Pose2 start = prediction ? prediction->inverse() : Pose2{};
-      if (pairs_.size() >= 3) {
-        if (const auto fit = fit_floor(goal_floor_, current_floor_, pairs_, start);
-            fit && fit->direction_spread >= deg2rad(20.0) && fit->rms_m <= 0.05) {
-          r.goal_in_robot = fit->current_in_goal.inverse();
-          r.confidence = std::max(r.confidence, double(fit->inliers) / double(fit->pairs));
-          last_floor_fit_ = true;
-          return r;
-        }
-      }
-    }
-    last_floor_fit_ = false;
-
-    // The similarity alone: P = the goal's principal ray at the scene depth, seen by the current camera.
+    // The goal camera's principal ray meets the scene at depth D at P; the current camera sees P at
+    // bearing atan((u_p - cx) / fx) and depth D / s; the goal is D behind P along the goal's heading.
     const Eigen::Vector2d p_img = s(Eigen::Vector2d(k.cx, k.cy));
     const double z = depth / s.scale;
     const double x_cam = (p_img.x() - k.cx) / k.fx * z;
@@ -196,27 +142,47 @@ class LineMatcher final : public daemon::Matcher {
     return r;
   }
 
- private:
   const daemon::DaemonConfig config_;
   match::FlfParams flf_;
   match::SmeParams sme_;
+  LineRegParams reg_params_;
   match::LineSet goal_;
-  std::optional<Intrinsics> goal_k_;
-  std::vector<FloorSegment> goal_floor_;
+  std::vector<Line3> goal_3d_;
+  std::optional<LineRegistrar> reg_;  // for the frames' camera, made on the first frame
   std::shared_ptr<GoalTracker> tracker_;
   match::FlfGrouper grouper_;
   match::LineSet current_;
-  std::vector<FloorSegment> current_floor_;
-  std::vector<std::pair<int, int>> pairs_;
-  bool last_floor_fit_ = false;
+  int lost_ = 0;  // consecutive tracked frames without a confident fit
 };
 
 }  // namespace
 
-std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& config, const GoalLines& goal,
-                                                   const std::optional<Intrinsics>& goal_camera,
+std::vector<Line3> goal_lines_3d(const daemon::DaemonConfig& config, const Goal& goal) {
+  if (!goal.lines) return {};
+  const auto k = goal_camera(config, goal);
+  if (!k) return {};
+  // The same selection as the matcher's (the longest), with each line's end depths kept beside it.
+  const auto& all = goal.lines->lines.lines;
+  const auto& depths = goal.lines->end_depths;
+  std::vector<size_t> order(all.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return all[a].length > all[b].length; });
+  if (int(order.size()) > config.matcher.line_max_lines) order.resize(size_t(config.matcher.line_max_lines));
+  match::LineSet lines;
+  std::vector<EndDepths> d;
+  for (size_t i : order) {
+    lines.push_back(all[i]);
+    if (depths.size() == all.size()) d.push_back(depths[i]);
+  }
+  return lift_goal_lines(lines, d, *k, goal.mount.value_or(config.camera.mount), line_reg_params(config));
+}
+
+std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& config, const Goal& goal,
                                                    std::shared_ptr<GoalTracker> tracker) {
-  return std::make_unique<LineMatcher>(config, goal, goal_camera, std::move(tracker));
+  if (!goal.lines || goal.lines->lines.lines.empty())
+    throw InputError(fmt::format("goal {}: has no lines for the line pathway (it has: {})", goal.source.string(),
+                                 goal.pathways()));
+  return std::make_unique<LineMatcher>(config, goal, std::move(tracker));
 }
 
 match::LineSet detect_goal_lines(const daemon::DaemonConfig& config, const daemon::GpuOutput& frame) {

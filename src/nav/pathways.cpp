@@ -215,7 +215,7 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
     if (!goal.lines)
       throw InputError(fmt::format("goal {}: has no lines for the line pathway (it has: {})", goal.source.string(),
                                    goal.pathways()));
-    p.parts.matcher = make_line_matcher(config, *goal.lines, goal.intrinsics, p.tracker);
+    p.parts.matcher = make_line_matcher(config, goal, p.tracker);
     p.parts.gpu.push_back(std::make_unique<FlfExtension>(flf_params(config)));
     residual = goal.lines->residual;
   }
@@ -253,6 +253,8 @@ Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutpu
     GoalLines gl;
     gl.lines.lines = detect_goal_lines(config, first);
     gl.lines.width = first.width, gl.lines.height = first.height;
+    // Where the frame has depth, each line's ends in 3D (the depth image scaled to the frame if need be).
+    if (!first.sensor_depth_m.empty()) gl.end_depths = line_end_depths(gl.lines.lines, first.sensor_depth_m, first.width, first.height);
     if (gl.lines.lines.size() < 4) spdlog::warn("goal: only {} lines in the view: no line goal", gl.lines.lines.size());
     else g.lines = std::move(gl);
   }

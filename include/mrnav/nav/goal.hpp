@@ -13,12 +13,15 @@
 //                               "pathways": {
 //                                 "depth-grid": { "map": "goal.depth-grid.json", "residual": r },
 //                                 "flow-grid":  { "map": "goal.flow-grid.json", "residual": r },
-//                                 "lines":      { "lines": "goal.lines.json", "residual": r } } }
+//                                 "lines":      { "lines": "goal.lines.json", "residual": r,
+//                                                 "end_depths_m": [[z1, z2] or null, ...] } } }
 //   goal.depth-grid.json/.png the occupancy grid (advice map: picture + cell size + origin)
 //   goal.lines.json           the goal's lines (advice lines, as `mrnav lines --json` prints them)
 // "residual" is the representation's residual when a second capture at the goal is matched against the
-// goal (the stop rule's "as low as at the goal itself"); absent when unknown. Paths are relative to the
-// goal file's folder. Pathways the recording had no stage for are left out.
+// goal (the stop rule's "as low as at the goal itself"); absent when unknown. "end_depths_m": camera z
+// at the two ends of each goal line (in the order of the line file) where the recording had depth
+// (nav/line_registration.hpp), null for a line without; absent when the recording had no depth. Paths
+// are relative to the goal file's folder. Pathways the recording had no stage for are left out.
 //
 // load_goal also takes an advice file directly: a line JSON (a "lines" key) is a goal for the line
 // pathway, a map JSON (an "image" key) or a map picture (.png/.pgm, cell size advice_cell_m) a goal for
@@ -27,11 +30,13 @@
 #include <limits>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/core/image.hpp"
 #include "mrnav/match/advice.hpp"
 #include "mrnav/match/grid.hpp"
+#include "mrnav/nav/line_registration.hpp"
 
 namespace mrnav::nav {
 
@@ -45,6 +50,7 @@ struct GoalGrid {
 struct GoalLines {
   match::LineFile lines;
   double residual = std::numeric_limits<double>::quiet_NaN();
+  std::vector<EndDepths> end_depths;  // empty, or one per line (NaN where unknown)
 };
 
 struct Goal {

@@ -1,30 +1,31 @@
 #pragma once
 // The line pathway's matcher: Fast Line Finder lines of the current frame (grouped on the CPU from the
-// GPU's per-pixel stage, GpuOutput::line_pixels) against the goal's lines, then from the image
-// similarity to the goal's pose in the robot frame.
+// GPU's per-pixel stage, GpuOutput::line_pixels) against the goal's lines, to the goal's pose in the
+// robot frame.
 //
-//  1. Correspondence and similarity: structure mapping then PMHT (match::match_lines) when there is no
-//     tracked goal; with one, PMHT started from the similarity the prediction implies
-//     (match::image_similarity_from_pose at matcher.line_scene_depth_m). A ground robot's camera does
-//     not roll: a similarity turned by more than matcher.line_max_rotation_deg is no match.
-//  2. Ground plane where the lines allow: corresponding lines that lie below the horizon in both views
-//     are put on the floor through the camera mount (a level camera at a known height sees the floor
-//     point at distance h fy / (v - cy)) and a rigid motion of the floor plane is fitted to them
-//     (point-to-line least squares on the segments' ends, reweighted), which gives the full metric
-//     pose when at least three such lines with two directions agree.
-//  3. Otherwise the similarity alone: the goal camera's principal ray meets the scene at the scene depth
-//     D; the current image shows that point P at bearing atan((u_p - cx) / fx) and depth D / s (s the
-//     similarity's scale), and the goal is D behind P along the goal heading, taken from the tracked
-//     estimate (or, before there is one, along the line of sight to P).
-// Confidence: the matcher's (SME/PMHT) confidence; the floor fit's inlier share when it is used.
-// Residual: the similarity's RMS line residual in pixels.
+//  1. Goal lines in 3D (nav/line_registration.hpp): lifted once at setup, at the depth the goal
+//     recording saw at their ends (GoalLines::end_depths) or, without depth, on the floor through the
+//     camera mount where both ends lie below the horizon (the ground plane "where the lines allow").
+//  2. With a tracked goal (GoalTracker's prediction for the frame's capture time): EM registration in
+//     pose space from the prediction (PMHT-style association of current lines to projected goal
+//     lines, the pose as the unknown), about a millisecond.
+//  3. Without one, or when tracking has failed on kLostFrames frames in a row (then on every
+//     kLostFrames-th frame): the grid search over goal poses, then EM from its best maxima (tens of ms).
+//  Confidence: the fit's quality, min(1, coverage / 0.5) * min(1, matched / 8), times the search's
+//  margin over its best rival when it comes from the search. Residual: the RMS distance in pixels of
+//  the matched lines. Correspondences: the matched goal lines. Overlap: the coverage.
+//  4. A goal with fewer than kMinLifted lines in 3D (drawn advice lines above the horizon, a goal
+//     without a camera) falls back to the image similarity: structure mapping then PMHT
+//     (match::match_lines) without a tracked goal, PMHT from the similarity the prediction implies
+//     (match::image_similarity_from_pose at matcher.line_scene_depth_m) with one; the goal's position
+//     from the similarity at that scene depth (valid within about a metre of the goal, where the scene
+//     is nearly one depth), its heading the tracked one (or the line of sight).
 //
 // Contract: built at setup (make_line_matcher may throw InputError); match() is called from one thread
-// per frame and never throws.
+// per frame and never throws. It allocates only when the frame size changes.
 #include <memory>
 #include <optional>
 #include <span>
-#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -34,6 +35,7 @@
 #include "mrnav/match/lines.hpp"
 #include "mrnav/nav/controller.hpp"
 #include "mrnav/nav/goal.hpp"
+#include "mrnav/nav/line_registration.hpp"
 
 namespace mrnav::nav {
 
@@ -42,29 +44,15 @@ namespace mrnav::nav {
 std::optional<Eigen::Vector2d> floor_point(double u, double v, const Intrinsics& k, const CameraMount& mount,
                                            double max_range_m);
 
-// A line put on the floor: both ends below the horizon and within range. `line` indexes the line set.
-struct FloorSegment {
-  Eigen::Vector2d a, b;
-  int line = -1;
-};
-std::vector<FloorSegment> floor_segments(std::span<const match::Line> lines, const Intrinsics& k,
-                                         const CameraMount& mount, double max_range_m);
+// The registration parameters from the configuration (matcher.line_floor_range_m).
+LineRegParams line_reg_params(const daemon::DaemonConfig& config);
 
-// Rigid motion of the floor plane T_GC (current robot frame -> goal robot frame) from corresponding floor
-// segments (pairs of indices into `goal` and `current`): Gauss-Newton on the distances of the current
-// segments' ends to the goal segments' lines, Huber weights (5 cm), three rounds dropping pairs beyond
-// max(5 cm, 3 x the median). nullopt with fewer than three pairs left or a singular system.
-struct FloorFit {
-  Pose2 current_in_goal;
-  int pairs = 0, inliers = 0;
-  double rms_m = 0.0;             // RMS end-to-line distance of the inliers
-  double direction_spread = 0.0;  // largest angle between inlier directions (mod pi), radians
-};
-std::optional<FloorFit> fit_floor(std::span<const FloorSegment> goal, std::span<const FloorSegment> current,
-                                  std::span<const std::pair<int, int>> pairs, const Pose2& start = {});
+// The goal's lines in 3D as the line pathway uses them (the longest matcher.line_max_lines, lifted with
+// the goal's camera, mount and end depths); empty when the goal has no camera to lift them with.
+std::vector<Line3> goal_lines_3d(const daemon::DaemonConfig& config, const Goal& goal);
 
-std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& config, const GoalLines& goal,
-                                                   const std::optional<Intrinsics>& goal_camera,
+// Throws InputError when the goal has no lines.
+std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& config, const Goal& goal,
                                                    std::shared_ptr<GoalTracker> tracker);
 
 // The lines the pathway keeps from a processed frame: FLF grouping of its line pixels, the longest
