@@ -463,7 +463,7 @@ void LineRegistrar::prepare_chamfer(std::span<const match::Line> current) {
   }
 }
 
-double LineRegistrar::chamfer_score(const Pose2& g) const {
+double LineRegistrar::chamfer_score(const Pose2& g, double tau_px) const {
   const Work& w = *w_;
   const Geometry geo{k_, w.rcr, w.tcr};
   Eigen::Matrix3d a;
@@ -471,6 +471,7 @@ double LineRegistrar::chamfer_score(const Pose2& g) const {
   geo.projection(g, a, b);
   const double xmax = k_.width - 1.0, ymax = k_.height - 1.0;
   const double s = 1.0 / (1 << kDtShift), to_px = double(1 << kDtShift);
+  const double tau = tau_px > 0.0 ? tau_px : p_.chamfer_px;
   double score = 0.0;
   for (int i : w.search_lines) {
     Eigen::Vector2d p, q;
@@ -484,7 +485,7 @@ double LineRegistrar::chamfer_score(const Pose2& g) const {
       const Eigen::Vector2d x = p + (q - p) * ((j + 0.5) / n);
       const int u = std::min(int(x.x() * s + 0.5), w.dt_w - 1), v = std::min(int(x.y() * s + 0.5), w.dt_h - 1);
       const double d = to_px * dt.at<float>(v, u);
-      sum += std::max(0.0, 1.0 - d / p_.chamfer_px) - p_.chamfer_miss;
+      sum += std::max(0.0, 1.0 - d / tau) - p_.chamfer_miss;
     }
     score += sum * len / n;
   }
@@ -495,29 +496,46 @@ std::optional<LineRegFit> LineRegistrar::search(std::span<const match::Line> cur
   Work& w = *w_;
   if (current.size() < 3 || w.search_lines.empty()) return std::nullopt;
   prepare_chamfer(current);
-  w.candidates.clear();
-  for (double x = p_.search_x_min; x <= p_.search_x_max + 1e-9; x += p_.search_x_step)
-    for (double y = -p_.search_y; y <= p_.search_y + 1e-9; y += p_.search_y_step)
-      for (double th = -p_.search_theta_deg; th <= p_.search_theta_deg + 1e-9; th += p_.search_theta_step_deg) {
-        const Pose2 g{x, y, deg2rad(th)};
-        const double sc = chamfer_score(g);
-        if (sc > 0.0) w.candidates.push_back({sc, g});
-      }
-  std::sort(w.candidates.begin(), w.candidates.end(),
-            [](const Work::Candidate& a, const Work::Candidate& b) { return a.score > b.score; });
   auto apart = [&](const Pose2& a, const Pose2& b) {
     return std::hypot(a.x - b.x, a.y - b.y) > p_.rival_m || std::abs(wrap_angle(a.theta - b.theta)) > deg2rad(p_.rival_deg);
   };
-  w.seeds.clear();
-  for (const Work::Candidate& c : w.candidates) {
-    if (int(w.seeds.size()) >= p_.seeds) break;
-    bool far = true;
-    for (const Work::Candidate& s : w.seeds) far = far && apart(c.pose, s.pose);
-    if (far) w.seeds.push_back(c);
-  }
+  // The best n candidates that lie apart from each other, into `out`.
+  auto distinct_best = [&](std::vector<Work::Candidate>& from, size_t n, std::vector<Work::Candidate>& out) {
+    std::sort(from.begin(), from.end(), [](const Work::Candidate& a, const Work::Candidate& b) { return a.score > b.score; });
+    out.clear();
+    for (const Work::Candidate& c : from) {
+      if (out.size() >= n) break;
+      bool far = true;
+      for (const Work::Candidate& o : out) far = far && apart(c.pose, o.pose);
+      if (far) out.push_back(c);
+    }
+  };
+  // Coarse: twice the steps with twice the chamfer distance (the wider basin covers the cells between).
+  const double dx = 2.0 * p_.search_x_step, dy = 2.0 * p_.search_y_step, dth = 2.0 * p_.search_theta_step_deg;
+  w.candidates.clear();
+  for (double x = p_.search_x_min; x <= p_.search_x_max + 1e-9; x += dx)
+    for (double y = -p_.search_y; y <= p_.search_y + 1e-9; y += dy)
+      for (double th = -p_.search_theta_deg; th <= p_.search_theta_deg + 1e-9; th += dth) {
+        const Pose2 g{x, y, deg2rad(th)};
+        const double sc = chamfer_score(g, 2.0 * p_.chamfer_px);
+        if (sc > 0.0) w.candidates.push_back({sc, g});
+      }
+  distinct_best(w.candidates, size_t(2 * p_.seeds), w.seeds);
+  // Fine: the fine grid's cells around each coarse maximum.
+  w.candidates.clear();
+  for (const Work::Candidate& c : w.seeds)
+    for (int ix = -1; ix <= 1; ++ix)
+      for (int iy = -1; iy <= 1; ++iy)
+        for (int it = -1; it <= 1; ++it) {
+          const Pose2 g{c.pose.x + ix * p_.search_x_step, c.pose.y + iy * p_.search_y_step,
+                        c.pose.theta + deg2rad(it * p_.search_theta_step_deg)};
+          const double sc = chamfer_score(g);
+          if (sc > 0.0) w.candidates.push_back({sc, g});
+        }
+  distinct_best(w.candidates, size_t(p_.seeds), w.seeds);
   w.fits.clear();
-  for (const Work::Candidate& s : w.seeds)
-    if (auto f = register_from(current, s.pose)) w.fits.push_back(*f);
+  for (const Work::Candidate& c : w.seeds)
+    if (auto f = register_from(current, c.pose)) w.fits.push_back(*f);
   if (w.fits.empty()) return std::nullopt;
   const auto best = std::max_element(w.fits.begin(), w.fits.end(),
                                      [](const LineRegFit& a, const LineRegFit& b) { return a.score < b.score; });

@@ -32,13 +32,15 @@
 // the fit against "all clutter". Coverage: the share of the visible targets' projected length that
 // matched measurements (w >= 0.5) cover.
 //
-// Search without a prediction (acquisition): every goal pose on a grid (search_x, search_y,
-// search_theta) is scored by an oriented chamfer match: the projected targets are sampled every few
-// pixels, each sample scores max(0, 1 - d / chamfer_px) - miss, with d its distance to the nearest
-// current line pixel of a similar direction (one distance transform per direction bin), so that goal
-// lines the image does not show count against a pose. EM runs from the best `seeds` distinct maxima;
-// the result is the best EM score, its confidence 1 - (best rival's score / its score), the rival
-// being the best fit farther than rival_m / rival_deg from it.
+// Search without a prediction (acquisition): goal poses on a grid (search_x, search_y, search_theta)
+// are scored by an oriented chamfer match: the projected targets (the longest search_targets) are
+// sampled every few pixels, each sample scores max(0, 1 - d / chamfer_px) - chamfer_miss, with d its
+// distance to the nearest current line pixel of a similar direction (one distance transform per 30
+// degree direction bin, at half resolution), so that goal lines the image does not show count against
+// a pose. Coarse to fine: the grid at twice the steps with twice chamfer_px first, then the fine grid's
+// 27 cells around each of its best 2 x seeds distinct maxima; EM runs from the best `seeds` distinct
+// fine maxima. The result is the EM fit of the best score; its confidence 1 - (best rival's score /
+// its score), the rival being the best fit farther than rival_m / rival_deg from it.
 //
 // Contract: LineRegistrar is built at setup (it owns its goal lines and every work buffer: nothing is
 // allocated per frame once warmed up at a size); register_from() and search() are called from one
@@ -125,7 +127,7 @@ class LineRegistrar {
   // The chamfer score of one pose (the search's measure), for tests and probes; call after search()
   // or prepare_chamfer() on the same lines.
   void prepare_chamfer(std::span<const match::Line> current);
-  double chamfer_score(const Pose2& goal_in_robot) const;
+  double chamfer_score(const Pose2& goal_in_robot, double chamfer_px = 0.0) const;  // 0: params' chamfer_px
 
  private:
   struct Work;
