@@ -79,7 +79,7 @@ struct LineRegParams {
   double search_theta_deg = 44.0, search_theta_step_deg = 2.0;
   int search_targets = 40;     // the longest lifted goal lines take part in the grid search
   double chamfer_px = 6.0, chamfer_miss = 0.25;
-  int seeds = 6;
+  int seeds = 12;
   double rival_m = 0.5, rival_deg = 10.0;
 };
 
