@@ -1,6 +1,9 @@
-// Closed-loop missions in simulation (nav/mission.hpp) on lab-6m at 160x120: the daemon core (GPU stage,
-// matcher, controller, motor loop) drives the simulated Pioneer over a pty from the scenario's start to
-// its goal, on simulated time. `reached` is judged against the simulator's ground truth (10 cm, 5 deg).
+// Closed-loop missions in simulation (nav/mission.hpp) on lab-6m: the daemon core (GPU stage, matcher,
+// controller, motor loop) drives the simulated Pioneer over a pty from a start to the scenario's goal,
+// on simulated time. `reached` is judged against the simulator's ground truth (10 cm, 5 deg).
+// Sizes: the depth-grid pathway at 160x120; the line pathway at 320x240, the smallest size where it is
+// reliable (20-start sweeps: 20 of 20 at 320x240, 9 of 20 at 160x120, where a view has too few lines to
+// fix the pose; README, "Closed-loop navigation").
 #include <cmath>
 #include <string>
 
@@ -16,9 +19,9 @@ namespace {
 
 class ClosedLoop : public test::GpuTest {
  protected:
-  MissionResult run(const std::string& pathway, const Pose2* start = nullptr) {
+  MissionResult run(const std::string& pathway, int width, int height, const Pose2* start = nullptr) {
     const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
-    const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 160, 120);
+    const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, width, height);
     MissionOptions o;
     o.pathway = pathway;
     MissionRunner runner(s, c, o, &ctx());
@@ -39,14 +42,14 @@ class ClosedLoop : public test::GpuTest {
   }
 };
 
-TEST_F(ClosedLoop, DepthGridReachesTheGoal) { expect_reached(run("depth-grid")); }
+TEST_F(ClosedLoop, DepthGridReachesTheGoal) { expect_reached(run("depth-grid", 160, 120)); }
 
-TEST_F(ClosedLoop, LinesReachTheGoal) { expect_reached(run("lines")); }
+TEST_F(ClosedLoop, LinesReachTheGoal) { expect_reached(run("lines", 320, 240)); }
 
 TEST_F(ClosedLoop, LinesReachTheGoalFromAnOffsetStart) {
   // Off the line of sight and turned away from the goal (one of the sweep's kind of starts).
   const Pose2 start{0.4, -0.6, deg2rad(-20.0)};
-  expect_reached(run("lines", &start));
+  expect_reached(run("lines", 320, 240, &start));
 }
 
 }  // namespace
