@@ -1,0 +1,101 @@
+// The flow-grid pathway's GPU extension (nav/flow_grid.hpp) on a rendered straight drive in lab-6m at
+// 320x240: TV-L1 -> egomotion -> fused inverse depth, scaled by the odometry handed to GpuStage::process,
+// must give metric obstacle depth that agrees with the renderer's truth. (Its grid matches are not
+// tested here: they are right only near the goal and along the approach line, which is why the pathway
+// does not reach the goal yet; README, "Closed-loop navigation".)
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "mrnav/daemon/config.hpp"
+#include "mrnav/daemon/gpu_stage.hpp"
+#include "mrnav/nav/flow_grid.hpp"
+#include "mrnav/nav/mission.hpp"
+#include "mrnav/sim/renderer.hpp"
+#include "mrnav/sim/scenario.hpp"
+#include "mrnav/sim/scene.hpp"
+#include "test_support.hpp"
+
+namespace mrnav::nav {
+namespace {
+
+class FlowGrid : public test::GpuTest {};
+
+// Drives `poses` (0.1 s apart) through a GPU stage with the flow-grid extension, calling back with each
+// frame's outputs and the truth depth of the previous frame (the depth of a pair belongs to its first).
+template <typename F>
+void drive(gpu::Context& ctx, const sim::Scenario& s, const daemon::DaemonConfig& c, const std::vector<Pose2>& poses,
+           F&& each) {
+  const sim::Scene scene(s);
+  std::vector<std::unique_ptr<daemon::GpuExtension>> ex;
+  auto* fg = new FlowGridExtension(c);
+  ex.emplace_back(fg);
+  daemon::GpuStage stage(ctx, c.pipeline.shape, c.camera.intrinsics, std::move(ex));
+  const Intrinsics k = c.camera.intrinsics.scaled(c.pipeline.shape.width, c.pipeline.shape.height);
+  sim::Renderer r(scene, k, {2, 1, s.noise, s.seed});
+  sim::RenderedFrame rf, previous;
+  daemon::Frame f;
+  daemon::GpuOutput out;
+  robot::RobotState odometry;
+  for (size_t i = 0; i < poses.size(); ++i) {
+    r.render(sim::camera_pose(poses[i], s.camera.mount), uint64_t(i + 1), false, rf);
+    f.shape(k.width, k.height, vision::PixelFormat::Grey, k.width);
+    std::memcpy(f.pixels.data(), rf.grey.data(), f.bytes());
+    f.stamp = {uint64_t(i + 1), int64_t(i) * 100'000'000};
+    odometry.t_ns = f.stamp.t_ns;
+    odometry.sips = uint64_t(i + 1);
+    odometry.odometry = poses[i];
+    odometry.v_mps = i > 0 ? (poses[i].translation() - poses[i - 1].translation()).norm() / 0.1 : 0.0;
+    auto e = stage.process(f, out, &odometry);
+    ASSERT_TRUE(e) << e.error();
+    if (i > 0) each(i, *fg, out, previous, k);
+    std::swap(previous, rf);
+  }
+}
+
+TEST_F(FlowGrid, MetricObstacleDepthAgreesWithTheTruth) {
+  const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
+  const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 320, 240);
+  // 2 m before the goal, 3 cm per frame along the goal's heading.
+  std::vector<Pose2> poses;
+  for (int i = 0; i < 25; ++i) poses.push_back(s.robot.goal * Pose2{-2.0 + 0.03 * i, 0.0, 0.0});
+  std::vector<double> rel;
+  size_t metric = 0, last_valid = 0;
+  drive(ctx(), s, c, poses, [&](size_t i, const FlowGridExtension& fg, const daemon::GpuOutput& out,
+                                const sim::RenderedFrame& truth, const Intrinsics& k) {
+    metric += fg.last().metric_from_odometry;
+    EXPECT_NEAR(fg.last().distance_m, 0.03, 1e-3) << "frame " << i << ": the camera's displacement from odometry";
+    if (i < 15) return;  // let the fusion settle
+    const ImageF& d = out.depth_lowres_m;
+    ASSERT_FALSE(d.empty());
+    const Intrinsics& lk = out.depth_lowres_intrinsics;
+    size_t valid = 0;
+    for (int y = 0; y < d.height(); ++y)
+      for (int x = 0; x < d.width(); ++x) {
+        if (!(d(x, y) > 0.0f)) continue;
+        ++valid;
+        const int tx = std::clamp(int(std::lround((x + 0.5) * k.width / lk.width - 0.5)), 0, k.width - 1);
+        const int ty = std::clamp(int(std::lround((y + 0.5) * k.height / lk.height - 0.5)), 0, k.height - 1);
+        const float z = truth.depth(tx, ty);
+        if (z > 0.0f) rel.push_back(std::abs(d(x, y) - z) / z);
+      }
+    last_valid = valid;
+  });
+  EXPECT_EQ(metric, poses.size() - 1) << "every pair scaled by odometry";
+  ASSERT_GT(last_valid, 500u) << "obstacle pixels on the last frame's 160x120 depth grid";
+  ASSERT_FALSE(rel.empty());
+  std::nth_element(rel.begin(), rel.begin() + rel.size() / 2, rel.end());
+  const double median = rel[rel.size() / 2];
+  std::nth_element(rel.begin(), rel.begin() + rel.size() * 9 / 10, rel.end());
+  const double p90 = rel[rel.size() * 9 / 10];
+  RecordProperty("median_rel_error", std::to_string(median));
+  EXPECT_LT(median, 0.08) << "median relative depth error of the obstacle pixels";
+  EXPECT_LT(p90, 0.30) << "90th percentile";
+}
+
+}  // namespace
+}  // namespace mrnav::nav
