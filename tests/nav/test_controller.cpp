@@ -258,7 +258,7 @@ TEST(GoToPose, NoProgressFailure) {
 
 TEST(GoToPose, NoMatchAtAllFails) {
   ControllerParams p = immediate();
-  p.no_progress_s = 5.0;
+  p.search_s = 5.0;  // the limit without any goal estimate (no_progress_s is the one with one)
   Rig r(p);
   for (int i = 1; i <= 6; ++i) r.step(i * kS);
   EXPECT_EQ(r.status().outcome, Outcome::Running);
