@@ -11,6 +11,7 @@
 #include "mrnav/core/log.hpp"
 #include "mrnav/daemon/config.hpp"
 #include "mrnav/daemon/daemon.hpp"
+#include "mrnav/nav/pathways.hpp"
 
 int main(int argc, char** argv) {
   using namespace mrnav;
@@ -58,6 +59,7 @@ int main(int argc, char** argv) {
     auto config = daemon::load_config(config_path);
     daemon::apply_overrides(config, o);
     log::set_level(config.log.level);
+    nav::register_pathways();  // --goal FILE drives with pipeline.pathway's matcher and controller
     MonotonicClock clock;
     daemon::Daemon d(std::move(config), clock);
     return d.run();
