@@ -201,14 +201,13 @@ TEST(Mrnavd, ConfigErrorsAreOneLineAndExitTwo) {
   Child baud({kMrnavd, "--check-config", kShippedConfig, "--baud", "4800"}, scratch / "baud.log");
   EXPECT_EQ(baud.wait_exit(10000), 2);
 
-  // A goal needs its pathway's matcher and controller; until they are built in, that is said plainly.
+  // A goal file is read (by the pathway's factory) before any device is opened: one that is not a goal
+  // is a usage error naming the file.
   const fs::path goal = scratch / "goal.json";
   std::ofstream(goal) << "{}";
   Child g({kMrnavd, "--config", kShippedConfig, "--goal", goal.string(), "--serial", "/dev/null"}, scratch / "goal.log");
   EXPECT_EQ(g.wait_exit(30000), 2);
-  EXPECT_NE(g.output().find("the 'flow-grid' pathway (matcher and controller) is not built into this mrnavd"),
-            std::string::npos)
-      << g.output();
+  EXPECT_NE(g.output().find(goal.string() + ": not a goal"), std::string::npos) << g.output();
   Child missing({kMrnavd, "--config", kShippedConfig, "--goal", (scratch / "nope.json").string()}, scratch / "nogoal.log");
   EXPECT_EQ(missing.wait_exit(30000), 2);
   EXPECT_NE(missing.output().find("nope.json: no such file"), std::string::npos) << missing.output();
