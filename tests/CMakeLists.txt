@@ -10,7 +10,9 @@ target_link_libraries(mrnav_test_support PUBLIC mrnav_vision GTest::gtest GTest:
 
 # mrnav_add_test(<name> SOURCES ... LIBS ... [LABELS ...])
 function(mrnav_add_test name)
-  cmake_parse_arguments(arg "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  # SERIAL: the tests measure real-time behaviour (deadlines in ms), so ctest runs them alone, not beside
+  # other tests competing for the two cores.
+  cmake_parse_arguments(arg "SERIAL" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${arg_SOURCES})
   target_link_libraries(${name} PRIVATE ${arg_LIBS} mrnav_test_support GTest::gtest_main mrnav_warnings mrnav_sanitizers)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
@@ -18,7 +20,7 @@ function(mrnav_add_test name)
   # Labels go on after discovery (PROPERTIES cannot carry a list): ctest -L shader, -L sim, ...
   set(label_script ${CMAKE_CURRENT_BINARY_DIR}/${name}_labels.cmake)
   file(WRITE ${label_script}
-       "if(${name}_TESTS)\n  set_tests_properties(\${${name}_TESTS} PROPERTIES LABELS \"${arg_LABELS}\")\nendif()\n")
+       "if(${name}_TESTS)\n  set_tests_properties(\${${name}_TESTS} PROPERTIES LABELS \"${arg_LABELS}\" RUN_SERIAL ${arg_SERIAL})\nendif()\n")
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${label_script})
 endfunction()
 

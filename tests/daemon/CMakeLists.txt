@@ -13,7 +13,7 @@ target_compile_definitions(test_kinect PRIVATE KINECT_PROBE="$<TARGET_FILE:kinec
 add_dependencies(test_kinect kinect_probe)
 
 # mrnavd end to end (the binary, spawned) and the daemon core in process.
-mrnav_add_test(test_mrnavd SOURCES test_mrnavd.cpp LIBS mrnav_daemon mrnav_fake_pioneer LABELS daemon)
+mrnav_add_test(test_mrnavd SOURCES test_mrnavd.cpp LIBS mrnav_daemon mrnav_fake_pioneer LABELS daemon SERIAL)
 add_dependencies(test_mrnavd mrnavd)
 
 # The shipped systemd unit passes `systemd-analyze verify` (with ExecStart pointing at this build's
