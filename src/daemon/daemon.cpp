@@ -182,16 +182,20 @@ void Daemon::capture_loop() {
   }
 }
 
+const std::string& Daemon::gpu_stage_name(const char* mark) {
+  auto it = std::find_if(gpu_stage_names_.begin(), gpu_stage_names_.end(), [&](const auto& e) { return e.first == mark; });
+  if (it == gpu_stage_names_.end()) {
+    gpu_stage_names_.emplace_back(mark, fmt::format("gpu.{}", mark));
+    it = gpu_stage_names_.end() - 1;
+  }
+  return it->second;
+}
+
 void Daemon::record_gpu_stages(const GpuOutput& out, double cpu_ms) {
   profile_.record("gpu", cpu_ms, gpu_ctx_->has_timestamps() ? out.gpu_ms : -1.0);
-  for (const auto& s : out.gpu_stages) {
-    auto it = std::find_if(gpu_stage_names_.begin(), gpu_stage_names_.end(), [&](const auto& e) { return e.first == s.name; });
-    if (it == gpu_stage_names_.end()) {
-      gpu_stage_names_.emplace_back(s.name, fmt::format("gpu.{}", s.name));
-      it = gpu_stage_names_.end() - 1;
-    }
-    profile_.record(it->second, 0.0, s.gpu_ms);
-  }
+  // GPU marks (GPU time) and the host's parts (CPU time) as gpu.<name>.
+  for (const auto& s : out.gpu_stages) profile_.record(gpu_stage_name(s.name), -1.0, s.gpu_ms);
+  for (const auto& s : out.host_stages.items()) profile_.record(gpu_stage_name(s.name), s.cpu_ms);
 }
 
 void Daemon::gpu_loop() {

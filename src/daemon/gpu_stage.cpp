@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <string_view>
 
 #include <fmt/core.h>
 #include <spdlog/spdlog.h>
@@ -46,6 +47,8 @@ GpuStage::GpuStage(gpu::Context& ctx, const PyramidShape& shape, const Intrinsic
   }
   slots_.resize(ring_.size());
   for (auto& e : extensions_) e->setup(ctx, sizes_, ring_.size());
+  mark_owner_.assign(extensions_.size() + 1, 0);
+  collected_.assign(extensions_.size(), 0);
 }
 
 GpuStage::~GpuStage() { ring_.wait_idle(); }
@@ -94,6 +97,10 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
       frame.row_bytes < frame.width * vision::bytes_per_pixel(frame.format))
     return std::unexpected(fmt::format("frame {}: {}x{} with {} bytes per row is not a valid image", frame.stamp.id,
                                        frame.width, frame.height, frame.row_bytes));
+  StageTimes& host = out.host_stages;
+  host.clear();
+  host.set_enabled(timing_);
+  const int64_t t_record = host.begin();  // "record": the slot's begin, the buffers and the commands
   auto begun = ring_.begin();
   if (!begun) return std::unexpected(begun.error().what);
   gpu::FrameSlot& slot = **begun;
@@ -109,10 +116,10 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   const bool resize = w != shape_.width || h != shape_.height;
   Pyramid& pyr = pyramids_[current_];
 
-  if (sb.input.mapped()) {
-    std::memcpy(sb.input.mapped(), frame.pixels.data(), frame.bytes());
-  } else {
-    std::memcpy(sb.staging.mapped(), frame.pixels.data(), frame.bytes());
+  const int64_t t_upload = host.begin();
+  std::memcpy(sb.input.mapped() ? sb.input.mapped() : sb.staging.mapped(), frame.pixels.data(), frame.bytes());
+  const double upload_ms = host.end("upload", t_upload);
+  if (!sb.input.mapped()) {
     cmd.copy(sb.staging, sb.input, round4(frame.bytes()));
     // input written by the copy, read by the convert shader
     cmd.barrier(Hazard::TransferToCompute);
@@ -154,11 +161,17 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   if (!extensions_.empty()) {
     // the pyramid written above, read by the extensions' shaders
     cmd.barrier(Hazard::ComputeToCompute);
-    for (auto& e : extensions_) e->record(cmd, gf);
+    for (size_t i = 0; i < extensions_.size(); ++i) {
+      mark_owner_[i] = cmd.marks();
+      extensions_[i]->record(cmd, gf);
+    }
   }
+  mark_owner_[extensions_.size()] = cmd.marks();
+  if (timing_) host.add("record", ns_to_ms(monotonic_ns() - t_record) - upload_ms);
   if (auto r = ring_.submit(slot); !r) return std::unexpected(r.error().what);
   if (auto r = ring_.wait(slot, 2'000'000'000); !r) return std::unexpected(fmt::format("GPU stalled: {}", r.error().what));
 
+  const int64_t t_collect = host.begin();
   out.stamp = frame.stamp;
   out.width = shape_.width;
   out.height = shape_.height;
@@ -173,11 +186,69 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   out.gpu_stages.assign(slot.timings().begin(), slot.timings().end());
   out.gpu_ms = 0.0;
   for (const auto& t : out.gpu_stages) out.gpu_ms += t.gpu_ms;
-  for (auto& e : extensions_) e->collect(gf, out);
+  // Extensions may run more GPU work in collect() and append its stage times: that time is the GPU's,
+  // not the host's, so it is taken out of "collect" as the parts are.
+  double not_host_ms = 0.0;
+  for (size_t i = 0; i < extensions_.size(); ++i) {
+    GpuExtension& e = *extensions_[i];
+    StageTimes& parts = e.parts();
+    parts.clear();
+    parts.set_enabled(timing_);
+    const size_t before = out.gpu_stages.size();
+    e.collect(gf, out);
+    for (size_t j = before; j < out.gpu_stages.size(); ++j) not_host_ms += out.gpu_stages[j].gpu_ms;
+    collected_[i] = out.gpu_stages.size() - before;
+    for (const CpuTime& p : parts.items()) host.add(p.name, p.cpu_ms);
+    not_host_ms += parts.total();
+  }
+  if (timing_) host.add("collect", std::max(0.0, ns_to_ms(monotonic_ns() - t_collect) - not_host_ms));
+  out.gpu_ms = 0.0;
+  for (const auto& st : out.gpu_stages) out.gpu_ms += st.gpu_ms;
+  qualify_stage_names(out.gpu_stages);
 
   current_ = 1 - current_;
   have_previous_ = true;
   return {};
+}
+
+void GpuStage::qualify_stage_names(std::vector<gpu::StageTime>& stages) {
+  // Owner of each entry: the GPU stage's own marks, then each extension's marks from its record(), then
+  // in order the entries each extension appended in collect(). A name already used earlier in the frame
+  // becomes "<extension> <name>" (e.g. TV-L1's own "pyramid" after the GPU stage's).
+  const size_t n_ext = extensions_.size();
+  const size_t recorded = std::min<size_t>(mark_owner_[n_ext], stages.size());
+  auto owner_of = [&](size_t j) -> const GpuExtension* {
+    if (j < recorded) {
+      for (size_t i = 0; i < n_ext; ++i)
+        if (j >= mark_owner_[i] && j < mark_owner_[i + 1]) return extensions_[i].get();
+      return nullptr;  // the GPU stage's own
+    }
+    size_t end = recorded;
+    for (size_t i = 0; i < n_ext; ++i) {
+      end += collected_[i];
+      if (j < end) return extensions_[i].get();
+    }
+    return nullptr;
+  };
+  for (size_t j = 1; j < stages.size(); ++j) {
+    bool seen = false;
+    for (size_t k = 0; k < j && !seen; ++k) seen = std::string_view(stages[k].name) == stages[j].name;
+    if (!seen) continue;
+    const GpuExtension* owner = owner_of(j);
+    if (!owner) continue;
+    auto it = std::find_if(qualified_.begin(), qualified_.end(),
+                           [&](const QualifiedName& q) { return q.owner == owner && q.mark == stages[j].name; });
+    if (it == qualified_.end()) {
+      qualified_.push_back({owner, stages[j].name, fmt::format("{} {}", owner->name(), stages[j].name)});
+      it = qualified_.end() - 1;
+    }
+    stages[j].name = it->name.c_str();
+  }
+}
+
+void GpuStage::set_timing(bool on) {
+  timing_ = on;
+  ctx_.set_timing(on);
 }
 
 std::vector<ImageF> GpuStage::download_pyramid() const {

@@ -30,10 +30,14 @@ void Profile::record(std::string_view stage, double cpu_ms, double gpu_ms) {
     }
   if (!s) {
     if (stages_.size() >= kMaxStages) return;
-    stages_.push_back(Stage{std::string(stage), {}, {}, false});
+    stages_.push_back(Stage{std::string(stage), {}, {}, 0, false, false});
     s = &stages_.back();
   }
-  s->cpu.push(cpu_ms < 0 ? 0.0 : cpu_ms);
+  ++s->count;
+  if (cpu_ms >= 0) {
+    s->has_cpu = true;
+    s->cpu.push(cpu_ms);
+  }
   if (gpu_ms >= 0) {
     s->has_gpu = true;
     s->gpu.push(gpu_ms);
@@ -55,7 +59,8 @@ ProfileSnapshot Profile::snapshot() const {
   {
     std::lock_guard lock(mutex_);
     for (const auto& s : stages_)
-      out.stages.push_back({s.name, s.cpu.n, s.cpu.percentiles(), s.has_gpu ? s.gpu.percentiles() : Percentiles{}, s.has_gpu});
+      out.stages.push_back({s.name, s.count, s.cpu.percentiles(), s.has_gpu ? s.gpu.percentiles() : Percentiles{},
+                            s.has_cpu, s.has_gpu});
     out.latency_ms = latency_.percentiles();
     out.latency_count = latency_.n;
     const size_t n = std::min<uint64_t>(gpu_count_, kWindow);
@@ -73,16 +78,34 @@ ProfileSnapshot Profile::snapshot() const {
   return out;
 }
 
+namespace {
+std::string p50_p99(const Percentiles& p) { return fmt::format("{:.2f}/{:.2f}", p.p50, p.p99); }
+}  // namespace
+
 std::string summary_line(const ProfileSnapshot& s) {
   std::string stages;
   for (const auto& st : s.stages) {
-    if (st.name.find('.') != std::string::npos) continue;  // sub-stages go in the dump
-    stages += fmt::format("{}{} {:.2f} ms", stages.empty() ? "" : ", ", st.name, st.cpu_ms.p50);
-    if (st.has_gpu) stages += fmt::format(" (gpu {:.2f})", st.gpu_ms.p50);
+    if (st.name.find('.') != std::string::npos) continue;  // a sub-stage: in brackets after its stage
+    stages += fmt::format("{}{} {}", stages.empty() ? "" : ", ", st.name, p50_p99(st.has_cpu ? st.cpu_ms : st.gpu_ms));
+    std::string gpu, host;
+    const std::string prefix = st.name + ".";
+    for (const auto& sub : s.stages) {
+      if (sub.name.rfind(prefix, 0) != 0) continue;
+      std::string& list = sub.has_gpu ? gpu : host;
+      list += fmt::format("{}{} {}", list.empty() ? "" : ", ", sub.name.substr(prefix.size()),
+                          p50_p99(sub.has_gpu ? sub.gpu_ms : sub.cpu_ms));
+    }
+    if (st.has_gpu || !gpu.empty() || !host.empty()) {
+      std::string inner = st.has_gpu ? fmt::format("GPU {}", p50_p99(st.gpu_ms)) : "";
+      if (!gpu.empty()) inner += fmt::format("{}{}", inner.empty() ? "GPU " : ": ", gpu);
+      if (!host.empty()) inner += fmt::format("{}host: {}", inner.empty() ? "" : "; ", host);
+      stages += fmt::format(" ({})", inner);
+    }
   }
-  return fmt::format("{:.1f} fps, latency p50 {:.1f} ms p99 {:.1f} ms; {}; frames {} processed {} dropped {}+{} errors {}",
-                     s.fps, s.latency_ms.p50, s.latency_ms.p99, stages.empty() ? "no stage timed yet" : stages,
-                     s.frames, s.processed, s.dropped_source, s.dropped_queue, s.errors);
+  return fmt::format("{:.1f} fps, latency p50 {:.1f} p99 {:.1f} ms; stage p50/p99 ms: {}; frames {} processed {} dropped "
+                     "{}+{} errors {}",
+                     s.fps, s.latency_ms.p50, s.latency_ms.p99, stages.empty() ? "no stage timed yet" : stages, s.frames,
+                     s.processed, s.dropped_source, s.dropped_queue, s.errors);
 }
 
 std::vector<std::string> dump_lines(const ProfileSnapshot& s) {
@@ -93,8 +116,10 @@ std::vector<std::string> dump_lines(const ProfileSnapshot& s) {
   lines.push_back(fmt::format("profile: latency capture->motor ms p50 {:.2f} p90 {:.2f} p99 {:.2f} max {:.2f} ({} samples)",
                               s.latency_ms.p50, s.latency_ms.p90, s.latency_ms.p99, s.latency_ms.max, s.latency_count));
   for (const auto& st : s.stages) {
-    std::string line = fmt::format("profile: {:<18} n {:>7}  cpu ms p50 {:7.3f} p90 {:7.3f} p99 {:7.3f} max {:7.3f}",
-                                   st.name, st.count, st.cpu_ms.p50, st.cpu_ms.p90, st.cpu_ms.p99, st.cpu_ms.max);
+    std::string line = fmt::format("profile: {:<22} n {:>7}", st.name, st.count);
+    if (st.has_cpu)
+      line += fmt::format("  cpu ms p50 {:7.3f} p90 {:7.3f} p99 {:7.3f} max {:7.3f}", st.cpu_ms.p50, st.cpu_ms.p90,
+                          st.cpu_ms.p99, st.cpu_ms.max);
     if (st.has_gpu)
       line += fmt::format("  gpu ms p50 {:7.3f} p90 {:7.3f} p99 {:7.3f} max {:7.3f}", st.gpu_ms.p50, st.gpu_ms.p90,
                           st.gpu_ms.p99, st.gpu_ms.max);

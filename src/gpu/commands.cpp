@@ -148,7 +148,7 @@ void CommandList::copy(const Image2D& src, const Buffer& dst) {
 }
 
 void CommandList::begin_timing() {
-  if (!log_ || !log_->pool) return;
+  if (!log_ || !log_->pool || !ctx_->timing()) return;
   cmd_.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, log_->pool, 0, *ctx_->device().getDispatcher());
   log_->used = 1;
 }

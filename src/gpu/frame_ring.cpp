@@ -50,7 +50,7 @@ Result<FrameSlot*> FrameRing::begin() {
   VkCommandBufferBeginInfo begin{.sType = VK_STRUCTURE_TYPE_COMMAND_BUFFER_BEGIN_INFO, .pNext = nullptr,
                                  .flags = VK_COMMAND_BUFFER_USAGE_ONE_TIME_SUBMIT_BIT, .pInheritanceInfo = nullptr};
   MRNAV_VK_CHECK(d->vkBeginCommandBuffer(static_cast<VkCommandBuffer>(*s.command_buffer_), &begin));
-  if (s.log_.pool) {
+  if (s.log_.pool && ctx_.timing()) {
     d->vkCmdResetQueryPool(static_cast<VkCommandBuffer>(*s.command_buffer_), static_cast<VkQueryPool>(s.log_.pool), 0,
                            s.log_.capacity);
   }

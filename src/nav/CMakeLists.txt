@@ -1,4 +1,5 @@
 mrnav_add_library(mrnav_nav
-  SOURCES controller.cpp goal.cpp pathways.cpp line_pathway.cpp mission.cpp plot.cpp
+  SOURCES controller.cpp goal.cpp pathways.cpp line_pathway.cpp mission.cpp plot.cpp pictures.cpp profile.cpp
+          profile_report.cpp
   PUBLIC mrnav_daemon mrnav_match mrnav_sim mrnav_core
-  PRIVATE opencv_core opencv_imgproc)
+  PRIVATE opencv_core opencv_imgproc nlohmann_json::nlohmann_json)

@@ -10,6 +10,7 @@
 #include "mrnav/match/pmht.hpp"
 #include "mrnav/match/sme.hpp"
 #include "mrnav/nav/pathways.hpp"
+#include "mrnav/nav/pictures.hpp"
 
 namespace mrnav::nav {
 
@@ -121,7 +122,7 @@ void keep_longest(match::LineSet& lines, int n) {
   if (int(lines.size()) > n) lines.resize(size_t(n));
 }
 
-class LineMatcher final : public daemon::Matcher {
+class LineMatcher final : public daemon::Matcher, public Pictured {
  public:
   LineMatcher(const daemon::DaemonConfig& c, const GoalLines& goal, const std::optional<Intrinsics>& goal_camera,
               std::shared_ptr<GoalTracker> tracker)
@@ -136,12 +137,23 @@ class LineMatcher final : public daemon::Matcher {
   }
   const char* name() const override { return "lines (FLF, SME/PMHT, floor fit)"; }
 
+  // The last frame's lines, the goal's, and the correspondences the matcher found between them.
+  void add_pictures(PictureInputs& in) const override {
+    in.lines = &current_;
+    in.goal_lines = &goal_;
+    in.correspondences = pairs_seen_;
+  }
+
   daemon::MatchResult match(const daemon::GpuOutput& f, const robot::RobotState& robot) override {
     tracker_->observe(robot);
+    current_.clear();
+    pairs_seen_.clear();
     const auto& lp = f.line_pixels;
     if (lp.label.empty()) return {};
+    const int64_t t_lines = parts().begin();
     grouper_.run(match::FlfPixelView{lp.width, lp.height, lp.label, lp.grad}, flf_, current_);
     keep_longest(current_, config_.matcher.line_max_lines);
+    parts().end("lines", t_lines);
     if (current_.size() < 4) return {};
     const Intrinsics& k = f.intrinsics;
     const CameraMount& mount = config_.camera.mount;
@@ -150,6 +162,8 @@ class LineMatcher final : public daemon::Matcher {
     match::LineMatch m = prediction
                              ? match::match_pmht(goal_, current_, match::image_similarity_from_pose(*prediction, k, mount, depth))
                              : match::match_lines(goal_, current_, sme_);
+    for (const auto& c : m.correspondences)
+      if (c.weight >= 0.5) pairs_seen_.push_back(c);  // as the floor fit counts them
     const auto& s = m.goal_to_current;
     if (std::abs(rad2deg(s.theta)) > config_.matcher.line_max_rotation_deg || !(s.scale > 0.05 && s.scale < 5.0))
       return {};
@@ -208,6 +222,7 @@ class LineMatcher final : public daemon::Matcher {
   match::LineSet current_;
   std::vector<FloorSegment> current_floor_;
   std::vector<std::pair<int, int>> pairs_;
+  std::vector<match::LineCorrespondence> pairs_seen_;  // the last match's, for the pictures
   bool last_floor_fit_ = false;
 };
 

@@ -19,6 +19,7 @@
 #include "mrnav/gpu/context.hpp"
 #include "mrnav/match/advice.hpp"
 #include "mrnav/nav/pathways.hpp"
+#include "mrnav/nav/pictures.hpp"
 #include "mrnav/robot/pioneer.hpp"
 #include "mrnav/robot/stream.hpp"
 #include "mrnav/sim/clock.hpp"
@@ -288,8 +289,21 @@ MissionResult MissionRunner::run(const Pose2& start) {
                            ps.odometry.y, rad2deg(ps.odometry.theta), int(m.valid), m.confidence, m.residual,
                            m.goal_in_robot.x, m.goal_in_robot.y, rad2deg(m.goal_in_robot.theta), int(ps.has_estimate),
                            e.x, e.y, rad2deg(e.theta), cmd.v_mps, rad2deg(cmd.w_radps));
-        if (options_.dump_every > 0 && res.frames % options_.dump_every == 1)
-          io::write_png(options_.dump_dir / fmt::format("frame{:05d}.png", res.frames), camera.last().grey);
+        if (options_.dump_every > 0 && res.frames % options_.dump_every == 1) {
+          // Pictures (nav/pictures.hpp): the camera image, the sensor depth, what the matcher built.
+          PictureInputs in;
+          in.input = &camera.last().grey;
+          in.caption = fmt::format("pathway {}, t {:.1f} s", options_.pathway, ps.t);
+          ImageF rho;
+          if (!out.sensor_depth_m.empty()) {
+            rho = inverse_of_depth(out.sensor_depth_m);
+            in.inverse_depth = &rho;
+            in.inverse_depth_what = "sensor depth (simulated Kinect) as inverse depth";
+          }
+          if (const auto* p = dynamic_cast<const Pictured*>(&cpu.matcher())) p->add_pictures(in);
+          if (in.goal_lines && !goal_.view.empty()) in.goal_view = &goal_.view;
+          write_pictures(options_.dump_dir, res.frames, in);
+        }
       }
       if (cs.outcome != Outcome::Running && done_at < 0) done_at = t;
     }

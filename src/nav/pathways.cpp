@@ -13,6 +13,7 @@
 #include "mrnav/gpu/commands.hpp"
 #include "mrnav/gpu/kernel.hpp"
 #include "mrnav/nav/line_pathway.hpp"
+#include "mrnav/nav/pictures.hpp"
 
 namespace mrnav::nav {
 
@@ -126,32 +127,38 @@ match::GridMatchParams grid_match_params(const daemon::DaemonConfig& c, bool tra
 
 // Current occupancy grid from the frame's metric depth, matched against the goal's grid around the
 // tracked prediction (or over the acquisition window without one).
-class GridPathwayMatcher final : public daemon::Matcher {
+class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
  public:
   GridPathwayMatcher(std::string name, const daemon::DaemonConfig& c, const match::OccupancyGrid& goal,
                      std::shared_ptr<GoalTracker> tracker)
       : name_(std::move(name)), gate_m_(c.controller.gate_m), gate_rad_(deg2rad(c.controller.gate_deg)),
         camera_(c.camera.intrinsics), mount_(c.camera.mount), params_(grid_params(c)),
         acquire_(goal, grid_match_params(c, false)), track_(goal, grid_match_params(c, true)),
-        tracker_(std::move(tracker)) {
+        tracker_(std::move(tracker)), goal_(goal) {
     params_.validate();
   }
   const char* name() const override { return name_.c_str(); }
 
   daemon::MatchResult match(const daemon::GpuOutput& f, const robot::RobotState& robot) override {
     tracker_->observe(robot);
+    last_.reset();
     const ImageF& depth = f.sensor_depth_m;
     if (depth.empty() || !ensure_builder(depth.width(), depth.height())) return {};
+    const int64_t t_grid = parts().begin();
     auto grid = builder_->from_depth(depth);
-    if (!grid || grid->occupied_count() == 0) return {};
+    parts().end("grid", t_grid);
+    if (!grid) return {};
+    last_.emplace(std::move(*grid), daemon::MatchResult{});
+    const match::OccupancyGrid* current = &last_->first;
+    if (current->occupied_count() == 0) return {};
     // The global optimum over the acquisition window, every frame; with a tracked goal also the optimum
     // near its prediction. The tracked one is reported unless the global one lies elsewhere and is
     // clearly the better match: then it is reported, as a vote against the estimate (GoalTracker), so
     // that a wrong estimate is replaced once several views agree on another pose.
-    auto m = acquire_.match(*grid);
+    auto m = acquire_.match(*current);
     if (!m) return {};
     if (const auto prediction = tracker_->goal_in_robot_at(f.stamp.t_ns)) {
-      auto near = track_.match(*grid, prediction->inverse());
+      auto near = track_.match(*current, prediction->inverse());
       if (near) {
         const Pose2 d = near->goal_in_current.inverse() * m->goal_in_current;
         const bool elsewhere = std::hypot(d.x, d.y) > gate_m_ || std::abs(d.theta) > gate_rad_;
@@ -164,7 +171,19 @@ class GridPathwayMatcher final : public daemon::Matcher {
     r.confidence = m->confidence;
     r.overlap = m->overlap;
     r.residual = 1.0 - m->score;
+    last_->second = r;
     return r;
+  }
+
+  // The last frame's grid, and the goal's grid at the pose this frame's match recovered.
+  void add_pictures(PictureInputs& in) const override {
+    if (!last_) return;
+    in.grid = &last_->first;
+    in.goal_grid = &goal_;
+    if (last_->second.valid) {
+      in.goal_in_robot = last_->second.goal_in_robot;
+      in.confidence = last_->second.confidence;
+    }
   }
 
  private:
@@ -194,6 +213,8 @@ class GridPathwayMatcher final : public daemon::Matcher {
   std::pair<int, int> failed_size_{0, 0};
   match::GridMatcher acquire_, track_;
   std::shared_ptr<GoalTracker> tracker_;
+  match::OccupancyGrid goal_;  // a copy: the Goal may not outlive the matcher
+  std::optional<std::pair<match::OccupancyGrid, daemon::MatchResult>> last_;  // for the pictures
 };
 
 }  // namespace

@@ -19,6 +19,7 @@
 #include <sstream>
 #include <thread>
 
+#include <fmt/core.h>
 #include <gtest/gtest.h>
 
 #include "fake_pioneer.hpp"
@@ -137,6 +138,12 @@ TEST(Mrnavd, RunsAsShippedAndStopsTheRobotOnSigterm) {
   for (const char* line : {"robot synced on", "source: dir", "SIGTERM received", "motor: robot stopped, STOP and CLOSE sent",
                            "mrnavd stopped (SIGTERM), exit status 0", "profile: latency"})
     EXPECT_NE(log.find(line), std::string::npos) << "missing '" << line << "' in\n" << log;
+  // The SIGUSR1 dump has every stage: capture, the GPU stage with its marks (GPU time) and host parts (CPU
+  // time), and the CPU stages.
+  for (const char* stage : {"capture", "gpu", "gpu.convert", "gpu.pyramid", "gpu.upload", "gpu.record", "gpu.collect",
+                            "matcher", "controller"})
+    EXPECT_NE(log.find(fmt::format("profile: {} ", stage)), std::string::npos) << "no '" << stage << "' in the dump:\n" << log;
+  EXPECT_NE(log.find(fmt::format("profile: {:<22} n", "gpu.pyramid")), std::string::npos) << log;
   // No error or warning lines, and no validation messages (the tests run with the validation layer on).
   EXPECT_EQ(log.find(" error "), std::string::npos) << log;
   EXPECT_EQ(log.find(" warning "), std::string::npos) << log;
@@ -244,6 +251,13 @@ TEST(Mrnavd, PeriodicSummaryLineAtInfo) {
   EXPECT_LE(summaries, 4u) << log;
   EXPECT_NE(log.find("SIGINT received"), std::string::npos) << log;
   EXPECT_NE(log.find("robot: battery 13.0 V"), std::string::npos) << log;
+  // Every stage's p50/p99 on the line: the GPU stage's marks and host parts in brackets, the CPU stages.
+  const size_t last = log.rfind("info pipeline: ");
+  ASSERT_NE(last, std::string::npos);
+  const std::string line = log.substr(last, log.find('\n', last) - last);
+  for (const char* part : {"stage p50/p99 ms: capture ", "gpu ", "(GPU ", "convert ", "pyramid ", "host: upload ",
+                           "record ", "collect ", "matcher ", "controller "})
+    EXPECT_NE(line.find(part), std::string::npos) << "no '" << part << "' in: " << line;
 }
 
 // --- In process: a pipeline that stops mid-run.

@@ -28,8 +28,40 @@ TEST(Profile, PercentilesPerStageAndLatency) {
   EXPECT_NEAR(s.fps, 10.0, 1e-9);
   const std::string line = summary_line(s);
   EXPECT_NE(line.find("10.0 fps"), std::string::npos) << line;
-  EXPECT_NE(line.find("gpu 5.05 ms"), std::string::npos) << line;
+  EXPECT_NE(line.find("gpu 5.05/9.9"), std::string::npos) << line;
+  EXPECT_NE(line.find("(GPU 2.52/4.9"), std::string::npos) << line;
+  EXPECT_NE(line.find("matcher 1.00/1.00"), std::string::npos) << line;
   EXPECT_EQ(dump_lines(s).size(), 4u);
+}
+
+TEST(Profile, SummaryAndDumpNameEveryStage) {
+  // GPU marks (GPU time only) and the host's parts (CPU time only) go in brackets after "gpu"; every
+  // stage appears in the dump with the times it has.
+  Profile p;
+  for (int i = 1; i <= 10; ++i) {
+    p.record("gpu", 10.0, 8.0);
+    p.record("gpu.pyramid", -1.0, 3.0);
+    p.record("gpu.flow", -1.0, 5.0);
+    p.record("gpu.upload", 0.25);
+    p.record("grid", 0.5);
+    p.record("controller", 0.01);
+  }
+  const auto s = p.snapshot();
+  ASSERT_EQ(s.stages.size(), 6u);
+  EXPECT_FALSE(s.stages[1].has_cpu);
+  EXPECT_TRUE(s.stages[1].has_gpu);
+  const std::string line = summary_line(s);
+  EXPECT_NE(line.find("gpu 10.00/10.00 (GPU 8.00/8.00: pyramid 3.00/3.00, flow 5.00/5.00; host: upload 0.25/0.25)"),
+            std::string::npos)
+      << line;
+  EXPECT_NE(line.find("grid 0.50/0.50, controller 0.01/0.01"), std::string::npos) << line;
+  const auto dump = dump_lines(s);
+  ASSERT_EQ(dump.size(), 8u);
+  EXPECT_NE(dump[3].find("gpu.pyramid"), std::string::npos) << dump[3];
+  EXPECT_EQ(dump[3].find("cpu ms"), std::string::npos) << dump[3];
+  EXPECT_NE(dump[3].find("gpu ms p50   3.000"), std::string::npos) << dump[3];
+  EXPECT_NE(dump[6].find("grid"), std::string::npos) << dump[6];
+  EXPECT_NE(dump[6].find("cpu ms p50   0.500"), std::string::npos) << dump[6];
 }
 
 TEST(Profile, WindowKeepsTheNewestSamples) {

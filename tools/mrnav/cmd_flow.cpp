@@ -1,5 +1,6 @@
 // mrnav flow A B -o OUT.flo: TV-L1 optical flow of an image pair on the GPU (or its CPU reference), with
-// an optional colour-wheel picture and the end-point error against a ground-truth .flo.
+// an optional colour-wheel picture (--png, or --dump DIR: the flow and the inputs as nav/pictures.hpp
+// draws them) and the end-point error against a ground-truth .flo.
 #include <filesystem>
 #include <optional>
 
@@ -14,6 +15,7 @@
 #include "mrnav/core/time.hpp"
 #include "mrnav/core/viz.hpp"
 #include "mrnav/gpu/context.hpp"
+#include "mrnav/nav/pictures.hpp"
 #include "mrnav/vision/tvl1.hpp"
 #include "mrnav/vision/tvl1_ref.hpp"
 
@@ -71,7 +73,7 @@ struct Overrides {
 };
 
 struct Options {
-  std::string image0, image1, out, png, gt, config, preset;
+  std::string image0, image1, out, png, gt, config, preset, dump;
   bool json = false;
   bool reference = false;
   int repeat = 1;
@@ -149,6 +151,18 @@ int run(const Options& o) {
     const viz::Rgb rgb = viz::flow_to_rgb(flow);
     io::write_png_rgb(o.png, rgb.width, rgb.height, rgb.pixels.data());
   }
+  if (!o.dump.empty()) {
+    // Frame 0: the first image and the flow from it; frame 1: the second image.
+    nav::PictureInputs first;
+    first.input = &a;
+    first.flow = &flow;
+    first.caption = fmt::format("{} preset, {}", preset, device);
+    nav::write_pictures(o.dump, 0, first);
+    nav::PictureInputs second;
+    second.input = &b;
+    second.caption = first.caption;
+    nav::write_pictures(o.dump, 1, second);
+  }
   std::optional<vision::ref::Epe> epe;
   if (truth) epe = vision::ref::end_point_error(flow, *truth);
   int total = 0;
@@ -175,6 +189,7 @@ Runner setup(CLI::App& cmd) {
   cmd.add_option("image1", o->image1, "Second image, same size")->required();
   cmd.add_option("-o,--out", o->out, "Output flow, Middlebury .flo")->required();
   cmd.add_option("--png", o->png, "Also write the flow as a colour-wheel picture");
+  cmd.add_option("--dump", o->dump, "Write pictures to this directory: 00000-input.png, 00001-input.png, 00000-flow.png");
   cmd.add_option("--gt", o->gt, "Ground-truth .flo: report the mean end-point error");
   cmd.add_option("--preset", o->preset, "quality (default), fast or video")
       ->check(CLI::IsMember(TvL1Params::preset_names()));

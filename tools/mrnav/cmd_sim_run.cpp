@@ -120,8 +120,8 @@ Runner setup_run(CLI::App& cmd) {
   add_mission_options(cmd, *a);
   cmd.add_option("--start", a->start, "Start pose x,y,heading_deg (world; default: the scenario's)");
   cmd.add_option("--plot", a->plot, "Write the floor plan with the path, start, goal and end (PNG)");
-  cmd.add_option("--dump", a->dump, "Write frames.csv (every frame: truth, odometry, match, estimate, command) and "
-                                    "every tenth camera image to this directory");
+  cmd.add_option("--dump", a->dump, "Write frames.csv (every frame: truth, odometry, match, estimate, command) and, "
+                                    "every tenth frame, pictures (camera, depth, grid with the goal's, lines)");
   return [a] {
     Prepared p = prepare(*a);
     p.options.dump_dir = a->dump;

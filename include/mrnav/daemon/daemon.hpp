@@ -74,6 +74,7 @@ class Daemon {
   void fatal(const std::string& why);
   bool threads_healthy(int64_t now, std::string& stalled) const;
   void record_gpu_stages(const GpuOutput& out, double cpu_ms);
+  const std::string& gpu_stage_name(const char* mark);
 
   DaemonConfig config_;
   const Clock& clock_;
@@ -100,7 +101,7 @@ class Daemon {
   int exit_status_ = 0;
   std::atomic<int64_t> heartbeat_capture_{0}, heartbeat_gpu_{0}, heartbeat_matcher_{0};
   std::vector<std::thread> threads_;
-  // Names of GPU sub-stages as "gpu.<mark>", made once per mark (marks are string literals).
+  // Names of GPU sub-stages as "gpu.<mark>" (and of the host's parts), made once per name (string literals).
   std::vector<std::pair<const char*, std::string>> gpu_stage_names_;
 };
 

@@ -7,6 +7,12 @@
 //   pyramid levels 1.. by the IPOL zoom step (Gaussian, bicubic at 1/zoom)             mark "pyramid"
 //   then every GpuExtension records its passes (flow, egomotion, inverse depth, line pixels) and, after
 //   the fence, copies its compact results for the CPU into GpuOutput.
+// Timing (for the profile, on unless set_timing(false)): GPU time per cmd.mark() from timestamps
+// (GpuOutput::gpu_stages) and the host's own work as CPU time (GpuOutput::host_stages): "upload" (the
+// frame's bytes), "record" (the command buffer, extensions included), the parts extensions time in
+// collect() themselves, and "collect" (the rest of the read-back, less any GPU work an extension runs
+// and reports from collect()). Waiting for the fence is not a stage: the GPU's stages cover it. A mark
+// name repeated within a frame is reported as "<extension name> <mark>" for the later owner.
 //
 // Plug-in point for the later stages: implement GpuExtension and pass it to GpuStage. It sees this frame's
 // pyramid and the previous frame's (device buffers, float grey 0..255, level 0 = working size), records
@@ -18,6 +24,7 @@
 //
 // Resampling convention (vision::ref::resample): output pixel x samples input x * s, s = in / out; the
 // working intrinsics follow it (fx' = fx / s, cx' = cx / s).
+#include <deque>
 #include <expected>
 #include <memory>
 #include <optional>
@@ -26,6 +33,7 @@
 
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/daemon/source.hpp"
+#include "mrnav/daemon/stats.hpp"
 #include "mrnav/gpu/frame_ring.hpp"
 #include "mrnav/vision/image_ops.hpp"
 
@@ -61,6 +69,7 @@ struct GpuOutput {
   uint32_t dropped_before = 0;  // frames the source lost before this one
   std::vector<gpu::StageTime> gpu_stages;  // GPU time per marked stage (empty without timestamps)
   double gpu_ms = 0.0;          // sum of gpu_stages
+  StageTimes host_stages;       // CPU time of the host's parts of the stage (empty while timing is off)
   // --- extensions (flow / egomotion / inverse depth / line pixels)
   ImageF depth_lowres_m;               // low-resolution metric depth from optic flow
   std::vector<float> column_depth_m;   // per-column nearest obstacle depth within the height band
@@ -94,6 +103,13 @@ class GpuExtension {
   virtual void record(gpu::CommandList& cmd, const GpuFrame& frame) = 0;
   // Frame path, after the fence: copy results for the CPU into `out`.
   virtual void collect(const GpuFrame& frame, GpuOutput& out) = 0;
+
+  // CPU work inside collect() that the extension times itself (parts().begin() / end("name")); GpuStage
+  // clears it before collect() and reports the parts as host stages of their own.
+  StageTimes& parts() { return parts_; }
+
+ private:
+  StageTimes parts_;
 };
 
 class GpuStage {
@@ -114,6 +130,10 @@ class GpuStage {
   Intrinsics working_intrinsics(int input_width, int input_height) const;
   // Tests and pictures: the last processed frame's pyramid, downloaded (setup-time call).
   std::vector<ImageF> download_pyramid() const;
+  // Profiling on (default: GPU timestamps, host stage times) or off (neither), from the GPU thread.
+  void set_timing(bool on);
+  bool timing() const { return timing_; }
+  const std::vector<std::unique_ptr<GpuExtension>>& extensions() const { return extensions_; }
 
  private:
   bool ensure_input(uint32_t slot, size_t bytes, int width, int height);
@@ -142,6 +162,18 @@ class GpuStage {
   int current_ = 0;
   bool have_previous_ = false;
   std::vector<std::unique_ptr<GpuExtension>> extensions_;
+  bool timing_ = true;
+  // Which marks each extension made (the count of marks before its record(), then the total) and how
+  // many stage times it appended in collect(): to tell a repeated mark name by its owner.
+  std::vector<uint32_t> mark_owner_;
+  std::vector<size_t> collected_;
+  struct QualifiedName {
+    const GpuExtension* owner;
+    const char* mark;
+    std::string name;
+  };
+  std::deque<QualifiedName> qualified_;  // made once per (owner, mark); a deque keeps c_str() stable
+  void qualify_stage_names(std::vector<gpu::StageTime>& stages);
 };
 
 // CPU reference of the stage (vision::ref in double precision): the pyramid the GPU stage computes.

@@ -22,11 +22,10 @@
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/daemon/gpu_stage.hpp"
 #include "mrnav/daemon/source.hpp"
+#include "mrnav/daemon/stats.hpp"
 #include "mrnav/robot/pioneer.hpp"
 
 namespace mrnav::daemon {
-
-class Profile;
 
 // Matcher/controller -> motor thread, through a Latest<MotorCommand> mailbox.
 struct MotorCommand {
@@ -52,6 +51,14 @@ class Matcher {
   virtual ~Matcher() = default;
   virtual const char* name() const = 0;
   virtual MatchResult match(const GpuOutput& frame, const robot::RobotState& robot) = 0;
+
+  // The parts of the last match() the matcher timed itself (parts().begin() / end("name")): the
+  // representation it builds ("grid", "lines"), so that the profile's "matcher" is the matching alone.
+  // CpuStage clears it before each match() and reports the parts as stages of their own.
+  StageTimes& parts() { return parts_; }
+
+ private:
+  StageTimes parts_;
 };
 
 class Controller {
@@ -77,8 +84,10 @@ class StandStill final : public Controller {
   }
 };
 
-// Matcher then controller for one frame, timed into the profile ("matcher", "controller"). The matcher
-// thread and a deterministic simulation runner both use it.
+// Matcher then controller for one frame. The matcher thread and a deterministic simulation runner both
+// use it. Timed (unless set_timing(false)) on the monotonic clock, whatever `clock` is (the CPU's real
+// cost, also under simulated time): the matcher's own parts ("grid", "lines"), "matcher" (the rest of
+// match()), "controller"; last_times() has this frame's, and the profile (when given) records them.
 class CpuStage {
  public:
   CpuStage(std::unique_ptr<Matcher> matcher, std::unique_ptr<Controller> controller, const Clock& clock,
@@ -87,6 +96,8 @@ class CpuStage {
   const MatchResult& last_match() const { return match_; }
   Matcher& matcher() { return *matcher_; }
   Controller& controller() { return *controller_; }
+  void set_timing(bool on) { timing_ = on; }
+  const StageTimes& last_times() const { return times_; }
 
  private:
   std::unique_ptr<Matcher> matcher_;
@@ -94,6 +105,8 @@ class CpuStage {
   const Clock& clock_;
   Profile* profile_;
   MatchResult match_;
+  StageTimes times_;
+  bool timing_ = true;
 };
 
 }  // namespace mrnav::daemon

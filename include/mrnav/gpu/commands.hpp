@@ -91,6 +91,8 @@ class CommandList {
 
   // Ends the stage `name` (a string literal: its pointer is kept). No-op without timestamps.
   void mark(const char* name);
+  // Stages marked so far in this recording (0 without timestamps).
+  uint32_t marks() const { return log_ && log_->used > 0 ? log_->used - 1 : 0; }
   // Writes the first timestamp of a frame; FrameRing calls it when a slot begins.
   void begin_timing();
 

@@ -62,6 +62,11 @@ class Context {
   bool has_push_descriptors() const { return push_descriptors_; }
   bool has_timestamps() const { return timestamp_valid_bits_ > 0; }
   double timestamp_period_ns() const { return timestamp_period_ns_; }
+  // Timestamp marks on (default) or off at run time, for measuring what the profiling costs: while off,
+  // CommandList::mark() and the frame ring's query resets record nothing. Takes effect at the next
+  // FrameRing::begin(); set it from the thread that records.
+  void set_timing(bool on) { timing_.store(on, std::memory_order_relaxed); }
+  bool timing() const { return timing_.load(std::memory_order_relaxed) && has_timestamps(); }
 
   // Memory type index for the given requirements; `want` must all be present, `prefer` are tried first.
   uint32_t memory_type(uint32_t type_bits, vk::MemoryPropertyFlags want,
@@ -103,6 +108,7 @@ class Context {
   bool unified_memory_ = false;
   uint32_t timestamp_valid_bits_ = 0;
   double timestamp_period_ns_ = 1.0;
+  std::atomic<bool> timing_{true};
   std::atomic<uint64_t> validation_errors_{0};
   std::atomic<uint64_t> validation_warnings_{0};
 };

@@ -56,7 +56,7 @@ struct MissionOptions {
   double tolerance_deg = 5.0;
   std::filesystem::path goal_file;    // empty: record the goal at the scenario's goal pose
   std::filesystem::path record_goal;  // save the goal used here (recorded or loaded)
-  std::filesystem::path dump_dir;     // per-frame log (frames.csv) and every dump_every-th picture
+  std::filesystem::path dump_dir;     // per-frame log (frames.csv), every dump_every-th frame's pictures (nav/pictures.hpp)
   int dump_every = 10;
 };
 
