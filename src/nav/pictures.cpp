@@ -53,12 +53,39 @@ void text(cv::Mat& m, const std::string& s, cv::Point at, double size = 0.45, co
   cv::putText(m, s, at, cv::FONT_HERSHEY_SIMPLEX, size, colour, 1, cv::LINE_AA);
 }
 
-// The picture with a title band above it (and more lines below the title when given).
+// `s` broken at spaces into lines no wider than `width` pixels in the title font.
+std::vector<std::string> wrapped(const std::string& s, int width) {
+  std::vector<std::string> out;
+  std::string line;
+  size_t i = 0;
+  while (i < s.size()) {
+    const size_t j = std::min(s.find(' ', i), s.size());
+    const std::string word = s.substr(i, j - i);
+    const std::string longer = line.empty() ? word : line + " " + word;
+    int base = 0;
+    if (!line.empty() && cv::getTextSize(longer, cv::FONT_HERSHEY_SIMPLEX, 0.45, 1, &base).width > width) {
+      out.push_back(line);
+      line = word;
+    } else {
+      line = longer;
+    }
+    i = j + 1;
+  }
+  if (!line.empty() || out.empty()) out.push_back(line);
+  return out;
+}
+
+// The picture with a title band above it (and more lines below the title when given), each line wrapped
+// to the picture's width.
 cv::Mat titled(const cv::Mat& body, const std::vector<std::string>& lines) {
-  const int band = kBand * int(std::max<size_t>(1, lines.size()));
-  cv::Mat out(body.rows + band, std::max(body.cols, kMinWidth), CV_8UC3, kBandColour);
+  const int width = std::max(body.cols, kMinWidth);
+  std::vector<std::string> rows;
+  for (const auto& l : lines)
+    for (auto& r : wrapped(l, width - 12)) rows.push_back(std::move(r));
+  const int band = kBand * int(std::max<size_t>(1, rows.size()));
+  cv::Mat out(body.rows + band, width, CV_8UC3, kBandColour);
   body.copyTo(out(cv::Rect(0, band, body.cols, body.rows)));
-  for (size_t i = 0; i < lines.size(); ++i) text(out, lines[i], {6, int(i) * kBand + 17});
+  for (size_t i = 0; i < rows.size(); ++i) text(out, rows[i], {6, int(i) * kBand + 17});
   return out;
 }
 
@@ -239,7 +266,8 @@ void draw_segment(cv::Mat& m, const match::Line& l, int f, cv::Point offset, con
 cv::Mat lines_picture(const PictureInputs& in, const std::string& title) {
   const ImageU8& cur = *in.input;
   const bool with_goal = in.goal_lines != nullptr;
-  const int f = std::max(1, enlarge_factor(with_goal ? 2 * cur.width() : cur.width()));
+  // Two views side by side: each at least kMinWidth wide, so that the lines stay visible.
+  const int f = enlarge_factor(cur.width());
   const cv::Mat right = enlarged(from_grey(cur, 0.55), f);
   cv::Mat left;
   if (with_goal) {
@@ -254,7 +282,7 @@ cv::Mat lines_picture(const PictureInputs& in, const std::string& title) {
   if (with_goal) left.copyTo(m(cv::Rect(0, 0, left.cols, left.rows)));
   const cv::Point off_r(left.cols + gap, 0), off_l(0, 0);
   right.copyTo(m(cv::Rect(off_r.x, 0, right.cols, right.rows)));
-  const cv::Scalar unmatched(150, 150, 150);
+  const cv::Scalar unmatched(235, 235, 235);
   std::vector<int> goal_pair(with_goal ? in.goal_lines->size() : 0, -1), cur_pair(in.lines ? in.lines->size() : 0, -1);
   int pairs = 0;
   for (size_t i = 0; i < in.correspondences.size(); ++i) {
@@ -285,7 +313,7 @@ cv::Mat lines_picture(const PictureInputs& in, const std::string& title) {
   std::vector<std::string> lines{title};
   if (with_goal)
     lines.push_back(fmt::format("left: goal view, {} goal lines; right: this frame, {} lines; {} corresponding pairs in "
-                                "one colour each, joined; grey: unmatched",
+                                "one colour each, joined; white: unmatched",
                                 in.goal_lines->size(), in.lines ? in.lines->size() : 0, pairs));
   else
     lines.push_back(fmt::format("{} lines (Fast Line Finder); no goal lines to match", in.lines ? in.lines->size() : 0));

@@ -487,6 +487,9 @@ ProfileReport Profiler::run() {
   if (ov.measured) {
     ov.off_fps = 1000.0 / mean(off_frame_ms);
     ov.overhead_pct = 100.0 * (ov.off_fps - ov.on_fps) / ov.off_fps;
+    ov.on_p50_ms = stats::percentile(on_frame_ms, 50);
+    ov.off_p50_ms = stats::percentile(off_frame_ms, 50);
+    ov.overhead_p50_pct = 100.0 * (ov.on_p50_ms - ov.off_p50_ms) / ov.on_p50_ms;
   }
   return r;
 }

@@ -58,6 +58,8 @@ std::string format_table(const ProfileReport& r) {
                      "per block on [{}] off [{}])\n",
                      ov.on_fps, ov.off_fps, ov.overhead_pct, ov.on_frames, ov.off_frames, ov.blocks, list(ov.on_block_fps),
                      list(ov.off_block_fps));
+    t += fmt::format("profiling on/off by the median frame: {:.3f} / {:.3f} ms, overhead {:.2f}%\n", ov.on_p50_ms,
+                     ov.off_p50_ms, ov.overhead_p50_pct);
   }
   t += fmt::format("dropped {}, errors {}\n", r.dropped, r.errors);
   for (const auto& n : r.not_run) t += fmt::format("not run: {}\n", n);
@@ -105,6 +107,9 @@ std::string to_json(const ProfileReport& r) {
   p["on_fps"] = ov.on_fps;
   p["off_fps"] = ov.measured ? nlohmann::ordered_json(ov.off_fps) : nlohmann::ordered_json();
   p["overhead_pct"] = ov.measured ? nlohmann::ordered_json(ov.overhead_pct) : nlohmann::ordered_json();
+  p["on_p50_ms"] = ov.measured ? nlohmann::ordered_json(ov.on_p50_ms) : nlohmann::ordered_json();
+  p["off_p50_ms"] = ov.measured ? nlohmann::ordered_json(ov.off_p50_ms) : nlohmann::ordered_json();
+  p["overhead_p50_pct"] = ov.measured ? nlohmann::ordered_json(ov.overhead_p50_pct) : nlohmann::ordered_json();
   p["blocks"] = ov.blocks;
   p["on_frames"] = ov.on_frames;
   p["off_frames"] = ov.off_frames;
@@ -148,6 +153,13 @@ void label(cv::Mat& m, const std::string& s, cv::Point at, double size = 0.42, c
   cv::putText(m, s, at, cv::FONT_HERSHEY_SIMPLEX, size, c, 1, cv::LINE_AA);
 }
 
+// A label whose right end is at x.
+void right_label(cv::Mat& m, const std::string& s, int x, int y, double size = 0.42) {
+  int base = 0;
+  const int w = cv::getTextSize(s, cv::FONT_HERSHEY_SIMPLEX, size, 1, &base).width;
+  label(m, s, {x - w, y}, size);
+}
+
 // A "nice" axis step for a range: 1, 2 or 5 times a power of ten, about `ticks` ticks.
 double nice_step(double range, int ticks) {
   const double raw = range / std::max(1, ticks);
@@ -163,7 +175,7 @@ void write_plot(const std::filesystem::path& path, const ProfileReport& r) {
   const int width = 1280;
   const int n = int(r.stages.size());
   const int row_h = 18;
-  const int top = 64;
+  const int top = 84;
   const int bars_h = 40 + (n + 3) * row_h;
   const int timeline_h = 320;
   const int height = top + bars_h + timeline_h + 70;
@@ -176,16 +188,23 @@ void write_plot(const std::filesystem::path& path, const ProfileReport& r) {
                        r.frames.size(), r.fps, r.frame_mean_ms, r.frame_ms.p50, r.frame_ms.p99, r.sum_of_stages_ms,
                        r.unaccounted_ms, r.latency_ms.p50, r.latency_ms.p99),
         {12, 44});
+  const auto& ov = r.profiling;
+  label(m, ov.measured ? fmt::format("profiling on {:.2f} fps, off {:.2f} fps: overhead {:.2f}% (by the median frame "
+                                     "{:.2f}%; ABBA blocks); dropped {}, errors {}",
+                                     ov.on_fps, ov.off_fps, ov.overhead_pct, ov.overhead_p50_pct, r.dropped, r.errors)
+                       : fmt::format("profiling overhead not measured; dropped {}, errors {}", r.dropped, r.errors),
+        {12, 66});
 
   // Per-stage bars: the stage's mean share of the frame (filled) and its p50..p99 (whisker), in ms, on
   // one scale; above them one stacked bar of the shares with the unaccounted rest, to the frame's mean.
-  const int name_w = 230, x0 = 12 + name_w, x1 = width - 40;
+  const int name_w = 300, x0 = 12 + name_w, x1 = width - 40;
   double scale_max = r.frame_mean_ms;
   for (const auto& s : r.stages) scale_max = std::max(scale_max, shown(s).p99);
   scale_max = std::max(scale_max, 1e-3);
   auto xs = [&](double ms) { return x0 + int(std::lround((x1 - x0) * ms / scale_max)); };
   int y = top + 10;
   label(m, "mean frame, stacked", {12, y + 13});
+  right_label(m, fmt::format("{:.3f}", r.frame_mean_ms), x0 - 10, y + 13);
   int x = x0;
   for (size_t i = 0; i < r.stages.size(); ++i) {
     const int w = xs(r.stages[i].mean_ms) - x0;
@@ -200,17 +219,17 @@ void write_plot(const std::filesystem::path& path, const ProfileReport& r) {
     const StageStats& s = r.stages[i];
     const auto& p = shown(s);
     label(m, fmt::format("{} [{}]", s.name, to_string(s.kind)), {12, y + 12});
+    right_label(m, fmt::format("{:.3f}", s.mean_ms), x0 - 10, y + 12);
     cv::rectangle(m, cv::Rect(x0, y + 2, std::max(1, xs(s.mean_ms) - x0), row_h - 6), stage_colour(i), cv::FILLED);
     const int yc = y + row_h / 2;
     cv::line(m, {xs(p.p50), yc}, {xs(p.p99), yc}, cv::Scalar(30, 30, 30), 1, cv::LINE_AA);
     cv::line(m, {xs(p.p50), yc - 4}, {xs(p.p50), yc + 4}, cv::Scalar(30, 30, 30), 1);
     cv::line(m, {xs(p.p99), yc - 4}, {xs(p.p99), yc + 4}, cv::Scalar(30, 30, 30), 1);
-    label(m, fmt::format("{:.3f}", s.mean_ms), {std::max(xs(s.mean_ms), xs(p.p99)) + 6, y + 12}, 0.38);
   }
   label(m, fmt::format("{} [rest]", "other/unaccounted"), {12, y + 12});
   cv::rectangle(m, cv::Rect(x0, y + 2, std::max(1, xs(std::max(0.0, r.unaccounted_ms)) - x0), row_h - 6),
                 cv::Scalar(200, 200, 200), cv::FILLED);
-  label(m, fmt::format("{:.3f}", r.unaccounted_ms), {xs(std::max(0.0, r.unaccounted_ms)) + 6, y + 12}, 0.38);
+  right_label(m, fmt::format("{:.3f}", r.unaccounted_ms), x0 - 10, y + 12);
   y += row_h;
   // ms axis.
   const double step = nice_step(scale_max, 10);
@@ -219,11 +238,14 @@ void write_plot(const std::filesystem::path& path, const ProfileReport& r) {
     cv::line(m, {xs(v), y + 2}, {xs(v), y + 8}, cv::Scalar(80, 80, 80), 1);
     label(m, fmt::format("{:g}", v), {xs(v) - 8, y + 22}, 0.38);
   }
-  label(m, "ms (bar: mean share per frame; whisker: p50 to p99)", {x1 - 360, y + 38}, 0.38);
+  label(m, "ms (bar: mean share per frame, its value left of it; whisker: p50 to p99)", {x1 - 470, y + 38}, 0.38);
+
 
   // Timeline: per measured frame the stages' times stacked, and the frame time as a line.
   const int ty0 = top + bars_h + 30, ty1 = ty0 + timeline_h - 40, tx0 = 70, tx1 = width - 30;
-  label(m, "frame-time timeline (stacked stages; black line: frame time; grey: latency)", {tx0, ty0 - 10}, 0.45);
+  label(m, "frame-time timeline (stacked stages, colours as above; black line: frame time; grey: latency capture to "
+           "command)",
+        {tx0, ty0 - 10}, 0.45);
   double tmax = 1e-3;
   for (const auto& f : r.frames) tmax = std::max({tmax, f.frame_ms, f.latency_ms});
   tmax *= 1.05;

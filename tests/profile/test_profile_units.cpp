@@ -247,7 +247,9 @@ TEST(Profiler, SimulatorRunReportsEveryStage) {
   }
   for (const char* want : {"upload", "record", "convert", "pyramid", "flf", "collect", "lines", "matcher", "controller"})
     EXPECT_NE(std::find(names.begin(), names.end(), want), names.end()) << "no stage " << want;
-  if (r.pathway != "lines") EXPECT_NE(std::find(names.begin(), names.end(), "grid"), names.end());
+  if (r.pathway != "lines") {
+    EXPECT_NE(std::find(names.begin(), names.end(), "grid"), names.end());
+  }
   for (const auto& f : r.frames) {
     double sum = 0;
     for (size_t i = f.first; i < f.first + f.count; ++i) sum += r.samples[i].ms;

@@ -22,7 +22,8 @@
 // mean_ms is over every measured frame, so the means add up.
 // Overhead: after the warm-up, blocks of frames alternate between profiling on (GPU timestamps, CPU
 // timers, per-frame records) and off (none of them: the frame's clock pair only), in ABBA order so that
-// machine noise and drift cancel; each mode's rate is 1000 / its mean frame time.
+// machine noise and drift cancel; each mode's rate is 1000 / its mean frame time; the same from the
+// median frame times is reported beside (on a shared machine a few slow frames move the means).
 // The stage list is what the pipeline reports, in order of first appearance: no names are fixed here.
 //
 // Contract: a Profiler is built and run on one thread; it owns the GPU context and every stage. Setup
@@ -113,7 +114,8 @@ struct ProfileReport {
   struct Overhead {
     bool measured = false;
     int on_frames = 0, off_frames = 0, blocks = 0;
-    double on_fps = 0.0, off_fps = 0.0, overhead_pct = 0.0;
+    double on_fps = 0.0, off_fps = 0.0, overhead_pct = 0.0;  // from the mean frame times
+    double on_p50_ms = 0.0, off_p50_ms = 0.0, overhead_p50_pct = 0.0;  // from the medians (robust to load spikes)
     std::vector<double> on_block_fps, off_block_fps;
   } profiling;
   uint64_t dropped = 0;                 // frames lost by the source (sequence gaps) or failing capture
