@@ -242,12 +242,11 @@ bool Profiler::Impl::capture(int64_t k, ProfileReport& report) {
     const int w = rendered.grey.width(), h = rendered.grey.height();
     frame.shape(w, h, vision::PixelFormat::Grey, w);
     std::memcpy(frame.pixels.data(), rendered.grey.data(), size_t(w) * size_t(h));
-    frame.stamp = {++next_id, monotonic_ns()};
     frame.dropped_before = 0;
-    if (kinect) {
-      kinect->apply(rendered.depth, frame.depth_m);
-      frame.depth_t_ns = frame.stamp.t_ns;
-    }
+    if (kinect) kinect->apply(rendered.depth, frame.depth_m);
+    // Captured now: the simulation of the camera and the Kinect is the source's time, not latency.
+    frame.stamp = {++next_id, monotonic_ns()};
+    if (kinect) frame.depth_t_ns = frame.stamp.t_ns;
     // Exact odometry: the pose relative to the start, one SIP per frame at its capture time.
     const Pose2 before = drive.pose(std::max<int64_t>(0, k - 1));
     robot.t_ns = frame.stamp.t_ns;
