@@ -136,8 +136,10 @@ struct Profiler::Impl {
 Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
   if (opt.frames < 1 || opt.frames > 100000) throw InputError(fmt::format("--frames {}: expected 1 to 100000", opt.frames));
   if (opt.warmup < 0 || opt.warmup > 10000) throw InputError(fmt::format("--warmup {}: expected 0 to 10000", opt.warmup));
-  if (opt.blocks < 1 || opt.blocks > opt.frames)
-    throw InputError(fmt::format("--blocks {}: expected 1 to the number of frames ({})", opt.blocks, opt.frames));
+  if (opt.blocks < 0 || opt.blocks > opt.frames)
+    throw InputError(fmt::format("--blocks {}: expected 0 (one frame per block) to the number of frames ({})",
+                                 opt.blocks, opt.frames));
+  if (opt.blocks == 0) opt.blocks = opt.frames;
   check_size(opt.width, opt.height);
   const auto& presets = vision::TvL1Params::preset_names();
   if (std::find(presets.begin(), presets.end(), opt.preset) == presets.end())

@@ -17,8 +17,11 @@ namespace {
 
 const daemon::Percentiles& shown(const StageStats& s) { return s.has_gpu ? s.gpu_ms : s.cpu_ms; }
 
+// Milliseconds (and rates, percentages) in the JSON to 1 ns, i.e. six decimals.
+double ms6(double x) { return std::round(x * 1e6) / 1e6; }
+
 nlohmann::ordered_json percentiles_json(const daemon::Percentiles& p) {
-  return {{"p50", p.p50}, {"p90", p.p90}, {"p99", p.p99}, {"max", p.max}};
+  return {{"p50", ms6(p.p50)}, {"p90", ms6(p.p90)}, {"p99", ms6(p.p99)}, {"max", ms6(p.max)}};
 }
 
 }  // namespace
@@ -54,10 +57,10 @@ std::string format_table(const ProfileReport& r) {
       for (double x : v) s += fmt::format("{}{:.2f}", s.empty() ? "" : " ", x);
       return s;
     };
-    t += fmt::format("profiling on {:.2f} fps, off {:.2f} fps: overhead {:.2f}% ({} + {} frames in {} blocks each, ABBA; "
-                     "per block on [{}] off [{}])\n",
-                     ov.on_fps, ov.off_fps, ov.overhead_pct, ov.on_frames, ov.off_frames, ov.blocks, list(ov.on_block_fps),
-                     list(ov.off_block_fps));
+    t += fmt::format("profiling on {:.2f} fps, off {:.2f} fps: overhead {:.2f}% ({} + {} frames in {} blocks each, ABBA",
+                     ov.on_fps, ov.off_fps, ov.overhead_pct, ov.on_frames, ov.off_frames, ov.blocks);
+    if (ov.blocks <= 12) t += fmt::format("; per block on [{}] off [{}]", list(ov.on_block_fps), list(ov.off_block_fps));
+    t += ")\n";
     t += fmt::format("profiling on/off by the median frame: {:.3f} / {:.3f} ms, overhead {:.2f}%\n", ov.on_p50_ms,
                      ov.off_p50_ms, ov.overhead_p50_pct);
   }
@@ -78,8 +81,8 @@ std::string to_json(const ProfileReport& r) {
   j["timestamps"] = r.timestamps;
   j["frames"] = r.frames.size();
   j["warmup"] = r.warmup;
-  j["fps"] = r.fps;
-  j["wall_fps"] = r.wall_fps;
+  j["fps"] = ms6(r.fps);
+  j["wall_fps"] = ms6(r.wall_fps);
   j["latency_ms"] = percentiles_json(r.latency_ms);
   j["dropped"] = r.dropped;
   j["errors"] = r.errors;
@@ -91,25 +94,25 @@ std::string to_json(const ProfileReport& r) {
     e["where"] = to_string(s.kind);
     e["gpu_ms"] = s.has_gpu ? percentiles_json(s.gpu_ms) : nlohmann::ordered_json();
     e["cpu_ms"] = s.has_cpu ? percentiles_json(s.cpu_ms) : nlohmann::ordered_json();
-    e["mean_ms"] = s.mean_ms;
+    e["mean_ms"] = ms6(s.mean_ms);
     e["frames"] = s.frames;
     stages[s.name] = e;
   }
   j["stages"] = stages;
   auto fm = percentiles_json(r.frame_ms);
-  fm["mean"] = r.frame_mean_ms;
+  fm["mean"] = ms6(r.frame_mean_ms);
   j["frame_ms"] = fm;
-  j["sum_of_stages_ms"] = r.sum_of_stages_ms;
-  j["unaccounted_ms"] = r.unaccounted_ms;
-  j["unaccounted_pct"] = r.frame_mean_ms > 0 ? 100.0 * r.unaccounted_ms / r.frame_mean_ms : 0.0;
+  j["sum_of_stages_ms"] = ms6(r.sum_of_stages_ms);
+  j["unaccounted_ms"] = ms6(r.unaccounted_ms);
+  j["unaccounted_pct"] = ms6(r.frame_mean_ms > 0 ? 100.0 * r.unaccounted_ms / r.frame_mean_ms : 0.0);
   const auto& ov = r.profiling;
   nlohmann::ordered_json p;
-  p["on_fps"] = ov.on_fps;
-  p["off_fps"] = ov.measured ? nlohmann::ordered_json(ov.off_fps) : nlohmann::ordered_json();
-  p["overhead_pct"] = ov.measured ? nlohmann::ordered_json(ov.overhead_pct) : nlohmann::ordered_json();
-  p["on_p50_ms"] = ov.measured ? nlohmann::ordered_json(ov.on_p50_ms) : nlohmann::ordered_json();
-  p["off_p50_ms"] = ov.measured ? nlohmann::ordered_json(ov.off_p50_ms) : nlohmann::ordered_json();
-  p["overhead_p50_pct"] = ov.measured ? nlohmann::ordered_json(ov.overhead_p50_pct) : nlohmann::ordered_json();
+  p["on_fps"] = ms6(ov.on_fps);
+  p["off_fps"] = ov.measured ? nlohmann::ordered_json(ms6(ov.off_fps)) : nlohmann::ordered_json();
+  p["overhead_pct"] = ov.measured ? nlohmann::ordered_json(ms6(ov.overhead_pct)) : nlohmann::ordered_json();
+  p["on_p50_ms"] = ov.measured ? nlohmann::ordered_json(ms6(ov.on_p50_ms)) : nlohmann::ordered_json();
+  p["off_p50_ms"] = ov.measured ? nlohmann::ordered_json(ms6(ov.off_p50_ms)) : nlohmann::ordered_json();
+  p["overhead_p50_pct"] = ov.measured ? nlohmann::ordered_json(ms6(ov.overhead_p50_pct)) : nlohmann::ordered_json();
   p["blocks"] = ov.blocks;
   p["on_frames"] = ov.on_frames;
   p["off_frames"] = ov.off_frames;

@@ -113,7 +113,7 @@ TEST(ProfileCli, JsonHasEveryStageWithATimeAndTheCsvPlotAndPictures) {
     EXPECT_TRUE(names.count(want)) << "no stage '" << want << "' in " << j["stages"].dump();
   double sum = 0;
   for (const auto& [name, s] : j["stages"].items()) sum += s["mean_ms"].get<double>();
-  EXPECT_NEAR(sum, j["sum_of_stages_ms"].get<double>(), 1e-6);
+  EXPECT_NEAR(sum, j["sum_of_stages_ms"].get<double>(), 1e-5);  // each value rounded to 1e-6 ms
 
   // CSV: per measured frame one row per stage, then its frame time and latency.
   const std::string csv = slurp(dir / "p.csv");

@@ -26,7 +26,7 @@ Runner setup(CLI::App& cmd) {
   cmd.add_option("--frames", a->o.frames, "Frames measured with profiling on (as many again off, for the overhead)")
       ->capture_default_str();
   cmd.add_option("--warmup", a->o.warmup, "Frames run first and not measured")->capture_default_str();
-  cmd.add_option("--blocks", a->o.blocks, "Blocks per mode in the on/off alternation (ABBA)")->capture_default_str();
+  cmd.add_option("--blocks", a->o.blocks, "Blocks per mode in the on/off alternation (ABBA); 0: one frame per block")->capture_default_str();
   cmd.add_option("--size", a->size, "Working image size WxH")->capture_default_str();
   cmd.add_option("--preset", a->o.preset, "TV-L1 preset")
       ->check(CLI::IsMember(vision::TvL1Params::preset_names()))

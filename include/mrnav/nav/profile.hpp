@@ -20,9 +20,9 @@
 // no stage covers (submit, fence wake-up, glue between stages): "other/unaccounted", reported beside.
 // Latency: capture stamp to the motor command. Per-stage statistics are over the frames it ran in;
 // mean_ms is over every measured frame, so the means add up.
-// Overhead: after the warm-up, blocks of frames alternate between profiling on (GPU timestamps, CPU
-// timers, per-frame records) and off (none of them: the frame's clock pair only), in ABBA order so that
-// machine noise and drift cancel; each mode's rate is 1000 / its mean frame time; the same from the
+// Overhead: after the warm-up, blocks of frames (by default single frames) alternate between profiling
+// on (GPU timestamps, CPU timers, per-frame records) and off (none of them: the frame's clock pair
+// only), in ABBA order, so that drift and the scene's changes along the drive fall on both alike; each mode's rate is 1000 / its mean frame time; the same from the
 // median frame times is reported beside (on a shared machine a few slow frames move the means).
 // The stage list is what the pipeline reports, in order of first appearance: no names are fixed here.
 //
@@ -48,7 +48,7 @@ struct ProfileOptions {
   std::string source = kDefaultProfileSource;  // sim:SCENARIO | dir:PATH | v4l2:DEV | kinect:N
   int frames = 60;          // measured frames with profiling on (as many again off, for the overhead)
   int warmup = 5;           // frames run first and not measured (pipelines settle, warm starts)
-  int blocks = 4;           // blocks per mode
+  int blocks = 0;           // blocks per mode; 0: one frame per block
   bool overhead = true;     // false: profiling-on blocks only
   int width = 320, height = 240;  // working size
   std::string preset = "video";   // TV-L1 preset (config [flow])
