@@ -262,4 +262,29 @@ TEST(Profiler, SimulatorRunReportsEveryStage) {
   EXPECT_NEAR(r.unaccounted_ms, r.frame_mean_ms - r.sum_of_stages_ms, 1e-9);
 }
 
+// The line pathway: its matcher groups the lines itself (its own "lines" part, no "grid") and pictures
+// them with the goal's and the correspondences it found.
+TEST(Profiler, LinePathwayTimesItsLinesAndPicturesTheMatches) {
+  nav::ProfileOptions o;
+  o.source = std::string("sim:") + MRNAV_SOURCE_DIR + "/config/scenarios/lab-6m.toml";
+  o.pathway = "lines";
+  o.frames = 2, o.warmup = 1, o.overhead = false;
+  o.width = 160, o.height = 120;
+  o.dump_dir = test::scratch_dir();
+  o.dump = nav::parse_dump_frames("2");
+  nav::Profiler p(o);
+  const nav::ProfileReport r = p.run();
+  EXPECT_EQ(r.pathway, "lines");
+  std::vector<std::string> names;
+  for (const auto& s : r.stages) names.push_back(s.name);
+  EXPECT_EQ(std::count(names.begin(), names.end(), "lines"), 1);
+  EXPECT_EQ(std::find(names.begin(), names.end(), "grid"), names.end());
+  std::vector<std::string> files;
+  for (const auto& f : r.pictures) files.push_back(f.filename().string());
+  EXPECT_EQ(files, (std::vector<std::string>{"00002-input.png", "00002-lines.png"}));
+  const cv::Mat lines = cv::imread((o.dump_dir / "00002-lines.png").string());
+  ASSERT_FALSE(lines.empty());
+  EXPECT_GE(lines.cols, 2 * 640);  // the goal view beside this frame, each enlarged
+}
+
 }  // namespace
