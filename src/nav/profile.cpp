@@ -17,6 +17,7 @@
 #include "mrnav/daemon/gpu_stage.hpp"
 #include "mrnav/daemon/source.hpp"
 #include "mrnav/daemon/stages.hpp"
+#include "mrnav/gpu/buffer.hpp"
 #include "mrnav/gpu/context.hpp"
 #include "mrnav/match/flf.hpp"
 #include "mrnav/nav/mission.hpp"
@@ -24,6 +25,8 @@
 #include "mrnav/sim/renderer.hpp"
 #include "mrnav/sim/scenario.hpp"
 #include "mrnav/sim/scene.hpp"
+#include "mrnav/vision/image_ops.hpp"
+#include "mrnav/vision/tvl1.hpp"
 #include "mrnav/vision/tvl1_params.hpp"
 
 namespace mrnav::nav {
@@ -93,6 +96,56 @@ double mean(const std::vector<double>& v) {
   return v.empty() ? 0.0 : s / double(v.size());
 }
 
+// The config's [flow] as TV-L1 parameters: the preset, then the keys it sets.
+vision::TvL1Params flow_params(const daemon::DaemonConfig& c) {
+  vision::TvL1Params p = vision::TvL1Params::preset(c.flow.preset);
+  const auto& f = c.flow;
+  if (f.zoom) p.zoom = *f.zoom;
+  if (f.lambda) p.lambda = *f.lambda;
+  if (f.tau) p.tau = *f.tau;
+  if (f.theta) p.theta = *f.theta;
+  if (f.epsilon) p.epsilon = *f.epsilon;
+  if (f.scales) p.scales = *f.scales;
+  if (f.warps) p.warps = {*f.warps};
+  if (f.iterations) p.iterations = {*f.iterations};
+  if (f.median) p.median_radius = *f.median / 2;
+  p.validate();
+  return p;
+}
+
+// --flow: TV-L1 (vision::TvL1Flow, a stream) on level 0 of every frame's pyramid, for a pathway that has
+// no optic-flow stages: its marks are timed as the others ("tvl1 pyramid", its own pyramid, and "flow");
+// the flow is used only for the pictures.
+class FlowExtension final : public daemon::GpuExtension {
+ public:
+  explicit FlowExtension(const vision::TvL1Params& p) : params_(p) {}
+  const char* name() const override { return "tvl1"; }
+  void setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t) override {
+    ctx_ = &ctx;
+    ops_ = std::make_unique<vision::ImageOps>(ctx);
+    flow_ = std::make_unique<vision::TvL1Flow>(ctx, *ops_, sizes.at(0).width, sizes.at(0).height, params_);
+  }
+  void record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) override {
+    has_flow_ = flow_->record_frame(cmd, frame.current->levels.at(0));
+  }
+  void collect(const daemon::GpuFrame&, daemon::GpuOutput&) override {}
+  // The last frame's flow (pixels per frame), downloaded: a setup-path read, for the pictures.
+  std::optional<FlowField> flow() const {
+    if (!has_flow_) return std::nullopt;
+    FlowField f(flow_->width(), flow_->height());
+    gpu::download(*ctx_, flow_->u(), std::span<float>(f.u.data(), f.u.size()));
+    gpu::download(*ctx_, flow_->v(), std::span<float>(f.v.data(), f.v.size()));
+    return f;
+  }
+
+ private:
+  vision::TvL1Params params_;
+  gpu::Context* ctx_ = nullptr;
+  std::unique_ptr<vision::ImageOps> ops_;
+  std::unique_ptr<vision::TvL1Flow> flow_;
+  bool has_flow_ = false;
+};
+
 }  // namespace
 
 struct Profiler::Impl {
@@ -116,6 +169,7 @@ struct Profiler::Impl {
   std::unique_ptr<daemon::GpuStage> gpu;
   std::unique_ptr<daemon::CpuStage> cpu;
   bool own_lines = false;  // the profiler groups the lines (grid pathways)
+  const FlowExtension* flow_ext = nullptr;  // --flow
   match::FlfParams flf;
   match::FlfGrouper grouper;
   match::LineSet lines;
@@ -213,6 +267,12 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
   const bool has_flf = std::any_of(extensions.begin(), extensions.end(),
                                    [](const auto& e) { return std::string_view(e->name()) == "flf"; });
   if (!has_flf) extensions.push_back(std::make_unique<FlfExtension>(flf));
+  if (opt.flow) {
+    if (pathway == "flow-grid") throw InputError("--flow: the flow-grid pathway runs TV-L1 itself");
+    auto e = std::make_unique<FlowExtension>(flow_params(config));
+    flow_ext = e.get();
+    extensions.push_back(std::move(e));
+  }
   own_lines = !(goal && pathway == "lines");
   gpu = std::make_unique<daemon::GpuStage>(*ctx, config.pipeline.shape, config.camera.intrinsics, std::move(extensions));
   if (matcher) cpu = std::make_unique<daemon::CpuStage>(std::move(matcher), std::move(controller), clock);
@@ -287,6 +347,9 @@ void Profiler::Impl::dump(int64_t k, ProfileReport& report) {
   PictureInputs in;
   in.input = &input;
   in.caption = fmt::format("pathway {}", pathway);
+  std::optional<FlowField> flow;
+  if (flow_ext) flow = flow_ext->flow();
+  if (flow) in.flow = &*flow;
   // The sensor's depth (depth-grid) as inverse depth, the picture the grid is built from.
   ImageF rho;
   if (!out.sensor_depth_m.empty()) {

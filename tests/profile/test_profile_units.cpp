@@ -287,4 +287,27 @@ TEST(Profiler, LinePathwayTimesItsLinesAndPicturesTheMatches) {
   EXPECT_GE(lines.cols, 2 * 640);  // the goal view beside this frame, each enlarged
 }
 
+// --flow: TV-L1 on every frame beside a pathway without it, timed by its marks, its flow pictured.
+TEST(Profiler, FlowOptionTimesTvL1AndPicturesTheFlow) {
+  nav::ProfileOptions o;
+  o.source = std::string("sim:") + MRNAV_SOURCE_DIR + "/config/scenarios/lab-6m.toml";
+  o.pathway = "depth-grid";
+  o.flow = true;
+  o.frames = 2, o.warmup = 1, o.overhead = false;
+  o.width = 96, o.height = 72;
+  o.dump_dir = test::scratch_dir();
+  o.dump = nav::parse_dump_frames("2");
+  nav::Profiler p(o);
+  const nav::ProfileReport r = p.run();
+  EXPECT_EQ(r.validation_errors, 0u);
+  for (const char* want : {"tvl1 pyramid", "flow"}) {
+    const auto s = std::find_if(r.stages.begin(), r.stages.end(), [&](const nav::StageStats& x) { return x.name == want; });
+    ASSERT_NE(s, r.stages.end()) << want;
+    EXPECT_EQ(s->kind, nav::StageKind::Gpu) << want;
+    EXPECT_GT(s->gpu_ms.p50, 0.0) << want;
+  }
+  const cv::Mat flow = cv::imread((o.dump_dir / "00002-flow.png").string());
+  ASSERT_FALSE(flow.empty());
+}
+
 }  // namespace

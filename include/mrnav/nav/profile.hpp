@@ -6,7 +6,8 @@
 //            start towards the goal and back, so that it always translates: optic-flow depth needs
 //            motion), odometry exact; or any daemon source (dir:, v4l2:, kinect:) opened as mrnavd
 //            opens it (dir: unpaced). The source is not part of the frame's time.
-//   GPU      daemon::GpuStage with the pathway's GPU extensions and the line pixels (FlfExtension): the
+//   GPU      daemon::GpuStage with the pathway's GPU extensions, the line pixels (FlfExtension) and, with
+//            `flow`, TV-L1 on level 0 (a pathway without optic flow; the flow is only pictured): the
 //            GPU time of every cmd.mark() (timestamps), the host's CPU time ("upload", "record", the
 //            extensions' own parts, "collect")
 //   CPU      "lines" (FLF grouping: the line representation, built beside the grid pathways' own as the
@@ -56,6 +57,7 @@ struct ProfileOptions {
   std::filesystem::path config_file;  // mrnavd configuration; empty: the built-in defaults
   std::filesystem::path goal_file;    // empty: on sim, recorded at the scenario's goal; else none
   bool timestamps = true;   // false: no GPU timestamps (GPU work is then one untimed stage)
+  bool flow = false;        // also TV-L1 on every frame (pathways without it: depth-grid, lines)
   double speed_mps = 0.3;   // sim: the scripted drive
   double fps = 10.0;        // sim: frames per simulated second (the drive's step = speed / fps)
   std::filesystem::path dump_dir;
