@@ -145,8 +145,13 @@ void write_csv(const std::filesystem::path& path, const ProfileReport& r) {
 
 namespace {
 
+// Distinct colours (Tableau 10 and a few more; grey is the unaccounted rest's), then golden-angle hues.
 cv::Scalar stage_colour(size_t i) {
-  cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(double(int(i * 137.508 + 20) % 360) / 2.0, 200, 230)), rgb;
+  static constexpr uint32_t kPalette[] = {0x4e79a7, 0xf28e2b, 0xe15759, 0x76b7b2, 0x59a14f, 0xedc948, 0xb07aa1,
+                                          0xff9da7, 0x9c755f, 0x17becf, 0xbcbd22, 0x7f3c8d, 0x2f4b7c, 0x8cd17d};
+  constexpr size_t n = sizeof(kPalette) / sizeof(kPalette[0]);
+  if (i < n) return cv::Scalar((kPalette[i] >> 16) & 0xFF, (kPalette[i] >> 8) & 0xFF, kPalette[i] & 0xFF);  // RGB
+  cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(double(int(i * 137.508) % 360) / 2.0, 200, 230)), rgb;
   cv::cvtColor(hsv, rgb, cv::COLOR_HSV2RGB);
   const auto c = rgb.at<cv::Vec3b>(0, 0);
   return cv::Scalar(c[0], c[1], c[2]);
@@ -283,7 +288,7 @@ void write_plot(const std::filesystem::path& path, const ProfileReport& r) {
     cv::line(m, {fx(v), ty1}, {fx(v), ty1 + 5}, cv::Scalar(80, 80, 80), 1);
     label(m, fmt::format("{:g}", v), {fx(v) - 6, ty1 + 20}, 0.38);
   }
-  label(m, "ms", {12, ty0 + 4}, 0.38);
+  label(m, "ms", {12, ty0 - 10}, 0.38);
   label(m, "measured frame", {tx1 - 110, ty1 + 38}, 0.38);
   io::write_png_rgb(path, m.cols, m.rows, m.ptr<uint8_t>());
 }
