@@ -169,7 +169,7 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   mark_owner_[extensions_.size()] = cmd.marks();
   if (timing_) host.add("record", ns_to_ms(monotonic_ns() - t_record) - upload_ms);
   if (auto r = ring_.submit(slot); !r) return std::unexpected(r.error().what);
-  if (auto r = ring_.wait(slot, 2'000'000'000); !r) return std::unexpected(fmt::format("GPU stalled: {}", r.error().what));
+  if (auto r = ring_.wait(slot, stall_limit_ns_); !r) return std::unexpected(fmt::format("GPU stalled: {}", r.error().what));
 
   const int64_t t_collect = host.begin();
   out.stamp = frame.stamp;

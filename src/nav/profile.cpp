@@ -57,6 +57,7 @@ namespace {
 constexpr int kCaptureTimeoutMs = 1000;
 constexpr int64_t kNoFrameLimitNs = 10'000'000'000;  // a source silent this long is an error
 constexpr int kMaxFailures = 3;                        // GPU stage failures in a row before giving up
+constexpr int64_t kStallLimitNs = 60'000'000'000;      // one frame's GPU work
 
 void check_size(int w, int h) {
   if (w < 16 || h < 16 || w > 4096 || h > 4096)
@@ -267,14 +268,16 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
   const bool has_flf = std::any_of(extensions.begin(), extensions.end(),
                                    [](const auto& e) { return std::string_view(e->name()) == "flf"; });
   if (!has_flf) extensions.push_back(std::make_unique<FlfExtension>(flf));
-  if (opt.flow) {
-    if (pathway == "flow-grid") throw InputError("--flow: the flow-grid pathway runs TV-L1 itself");
+  if (opt.flow && pathway != "flow-grid") {  // flow-grid runs TV-L1 itself
     auto e = std::make_unique<FlowExtension>(flow_params(config));
     flow_ext = e.get();
     extensions.push_back(std::move(e));
   }
   own_lines = !(goal && pathway == "lines");
   gpu = std::make_unique<daemon::GpuStage>(*ctx, config.pipeline.shape, config.camera.intrinsics, std::move(extensions));
+  // The profile measures slow devices too (TV-L1 at 640x480 on lavapipe takes seconds a frame): only a
+  // GPU that stops altogether is an error here.
+  gpu->set_stall_limit_ns(kStallLimitNs);
   if (matcher) cpu = std::make_unique<daemon::CpuStage>(std::move(matcher), std::move(controller), clock);
 
   if (scenario) {

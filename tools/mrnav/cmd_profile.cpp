@@ -42,7 +42,7 @@ Runner setup(CLI::App& cmd) {
   cmd.add_option("--plot", a->plot, "Write the per-stage bars and the frame-time timeline (PNG)");
   cmd.add_option("--dump", a->dump, "Write pictures of every stage for the chosen frames to this directory");
   cmd.add_option("--dump-frames", a->dump_frames, "Frames to picture: 0,10,20 or every:N (default with --dump: every:10)");
-  cmd.add_flag("--flow", a->o.flow, "Also run TV-L1 flow on every frame (depth-grid, lines: pathways without it)");
+  cmd.add_flag("--flow", a->o.flow, "TV-L1 flow on every frame also on a pathway without it (depth-grid, lines; flow-grid has it)");
   cmd.add_flag("--no-timestamps", a->no_timestamps, "No GPU timestamps (the GPU work is one untimed stage)");
   cmd.add_flag("--no-overhead", a->no_overhead, "Skip the profiling-off blocks (no overhead figure)");
   return [a] {

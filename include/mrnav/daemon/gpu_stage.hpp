@@ -132,6 +132,8 @@ class GpuStage {
   std::vector<ImageF> download_pyramid() const;
   // Profiling on (default: GPU timestamps, host stage times) or off (neither), from the GPU thread.
   void set_timing(bool on);
+  // A frame whose GPU work has not finished after this long is an error ("GPU stalled"); default 2 s.
+  void set_stall_limit_ns(int64_t ns) { stall_limit_ns_ = ns; }
   bool timing() const { return timing_; }
   const std::vector<std::unique_ptr<GpuExtension>>& extensions() const { return extensions_; }
 
@@ -163,6 +165,7 @@ class GpuStage {
   bool have_previous_ = false;
   std::vector<std::unique_ptr<GpuExtension>> extensions_;
   bool timing_ = true;
+  int64_t stall_limit_ns_ = 2'000'000'000;
   // Which marks each extension made (the count of marks before its record(), then the total) and how
   // many stage times it appended in collect(): to tell a repeated mark name by its owner.
   std::vector<uint32_t> mark_owner_;

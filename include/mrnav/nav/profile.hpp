@@ -57,7 +57,7 @@ struct ProfileOptions {
   std::filesystem::path config_file;  // mrnavd configuration; empty: the built-in defaults
   std::filesystem::path goal_file;    // empty: on sim, recorded at the scenario's goal; else none
   bool timestamps = true;   // false: no GPU timestamps (GPU work is then one untimed stage)
-  bool flow = false;        // also TV-L1 on every frame (pathways without it: depth-grid, lines)
+  bool flow = false;        // TV-L1 on every frame also where the pathway has none (flow-grid has it)
   double speed_mps = 0.3;   // sim: the scripted drive
   double fps = 10.0;        // sim: frames per simulated second (the drive's step = speed / fps)
   std::filesystem::path dump_dir;
