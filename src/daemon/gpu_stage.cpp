@@ -92,7 +92,7 @@ bool GpuStage::ensure_input(uint32_t slot, size_t bytes, int width, int height) 
   return true;
 }
 
-std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput& out) {
+std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput& out, const robot::RobotState* robot) {
   if (frame.width <= 0 || frame.height <= 0 || frame.pixels.size() < frame.bytes() ||
       frame.row_bytes < frame.width * vision::bytes_per_pixel(frame.format))
     return std::unexpected(fmt::format("frame {}: {}x{} with {} bytes per row is not a valid image", frame.stamp.id,
@@ -157,7 +157,8 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   if (sizes_.size() > 1) cmd.mark("pyramid");
 
   const Intrinsics intrinsics = working_intrinsics(w, h);
-  GpuFrame gf{frame.stamp, slot.index(), &pyr, have_previous_ ? &pyramids_[1 - current_] : nullptr, &frame, &intrinsics};
+  GpuFrame gf{frame.stamp, slot.index(), &pyr, have_previous_ ? &pyramids_[1 - current_] : nullptr, &frame, &intrinsics,
+              robot};
   if (!extensions_.empty()) {
     // the pyramid written above, read by the extensions' shaders
     cmd.barrier(Hazard::ComputeToCompute);
@@ -169,6 +170,9 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   mark_owner_[extensions_.size()] = cmd.marks();
   if (timing_) host.add("record", ns_to_ms(monotonic_ns() - t_record) - upload_ms);
   if (auto r = ring_.submit(slot); !r) return std::unexpected(r.error().what);
+  // A frame is far under a second even on lavapipe; 10 s (the default stall limit) means the device is
+  // gone, not busy (a CPU driver on a loaded machine can take seconds for the first frame). The motor
+  // thread has stopped the robot long before: its commands went stale.
   if (auto r = ring_.wait(slot, stall_limit_ns_); !r) return std::unexpected(fmt::format("GPU stalled: {}", r.error().what));
 
   const int64_t t_collect = host.begin();

@@ -12,6 +12,7 @@
 #include "mrnav/core/io.hpp"
 #include "mrnav/core/stats.hpp"
 #include "mrnav/core/viz.hpp"
+#include "mrnav/nav/flow_grid.hpp"
 
 namespace mrnav::nav {
 
@@ -311,6 +312,7 @@ cv::Mat lines_picture(const PictureInputs& in, const std::string& title) {
       cv::line(m, pa, pb, pair_colour(i), 1, cv::LINE_AA);
     }
   std::vector<std::string> lines{title};
+  if (!in.match_note.empty()) lines.push_back(in.match_note);
   if (with_goal)
     lines.push_back(fmt::format("left: goal view, {} goal lines; right: this frame, {} lines; {} corresponding pairs in "
                                 "one colour each, joined; white: unmatched",
@@ -321,6 +323,26 @@ cv::Mat lines_picture(const PictureInputs& in, const std::string& title) {
 }
 
 }  // namespace
+
+FlowPictures flow_pictures(const daemon::GpuStage& stage) {
+  FlowPictures p;
+  for (const auto& e : stage.extensions())
+    if (const auto* f = dynamic_cast<const FlowGridExtension*>(e.get()); f && f->last().pair) {
+      p.flow = f->flow();
+      p.translational = f->translational_flow();
+      p.inverse_depth = f->inverse_depth();
+    }
+  return p;
+}
+
+void FlowPictures::add_to(PictureInputs& in) const {
+  if (flow) in.flow = &*flow;
+  if (translational) in.translational_flow = &*translational;
+  if (!inverse_depth.empty()) {
+    in.inverse_depth = &inverse_depth;
+    in.inverse_depth_what = "fused inverse depth (optic flow)";
+  }
+}
 
 ImageF inverse_of_depth(const ImageF& depth_m) {
   ImageF rho(depth_m.width(), depth_m.height(), 0.0f);

@@ -20,6 +20,7 @@
 #include "mrnav/gpu/buffer.hpp"
 #include "mrnav/gpu/context.hpp"
 #include "mrnav/match/flf.hpp"
+#include "mrnav/nav/flow_grid.hpp"
 #include "mrnav/nav/mission.hpp"
 #include "mrnav/nav/pathways.hpp"
 #include "mrnav/sim/renderer.hpp"
@@ -95,23 +96,6 @@ double mean(const std::vector<double>& v) {
   double s = 0;
   for (double x : v) s += x;
   return v.empty() ? 0.0 : s / double(v.size());
-}
-
-// The config's [flow] as TV-L1 parameters: the preset, then the keys it sets.
-vision::TvL1Params flow_params(const daemon::DaemonConfig& c) {
-  vision::TvL1Params p = vision::TvL1Params::preset(c.flow.preset);
-  const auto& f = c.flow;
-  if (f.zoom) p.zoom = *f.zoom;
-  if (f.lambda) p.lambda = *f.lambda;
-  if (f.tau) p.tau = *f.tau;
-  if (f.theta) p.theta = *f.theta;
-  if (f.epsilon) p.epsilon = *f.epsilon;
-  if (f.scales) p.scales = *f.scales;
-  if (f.warps) p.warps = {*f.warps};
-  if (f.iterations) p.iterations = {*f.iterations};
-  if (f.median) p.median_radius = *f.median / 2;
-  p.validate();
-  return p;
 }
 
 // --flow: TV-L1 (vision::TvL1Flow, a stream) on level 0 of every frame's pyramid, for a pathway that has
@@ -360,6 +344,9 @@ void Profiler::Impl::dump(int64_t k, ProfileReport& report) {
     in.inverse_depth = &rho;
     in.inverse_depth_what = "sensor depth (simulated Kinect) as inverse depth";
   }
+  // The optic-flow pathway's own: the flow, the translational flow and the fused inverse depth.
+  const FlowPictures fp = flow_pictures(*gpu);
+  fp.add_to(in);
   // Lines: the profiler's own grouping (grid pathways) with the goal's lines beside them.
   if (own_lines) {
     in.lines = &lines;
@@ -453,7 +440,7 @@ ProfileReport Profiler::run() {
     own.clear();
     own.set_enabled(on);
     const int64_t t0 = monotonic_ns();
-    auto g = m.gpu->process(m.frame, m.out);
+    auto g = m.gpu->process(m.frame, m.out, m.renderer ? &m.robot : nullptr);  // odometry: sim only
     const int64_t t_gpu = monotonic_ns();
     if (!g) {
       ++r.errors;

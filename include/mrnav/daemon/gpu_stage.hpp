@@ -35,6 +35,7 @@
 #include "mrnav/daemon/source.hpp"
 #include "mrnav/daemon/stats.hpp"
 #include "mrnav/gpu/frame_ring.hpp"
+#include "mrnav/robot/pioneer.hpp"
 #include "mrnav/vision/image_ops.hpp"
 
 namespace mrnav::daemon {
@@ -71,7 +72,8 @@ struct GpuOutput {
   double gpu_ms = 0.0;          // sum of gpu_stages
   StageTimes host_stages;       // CPU time of the host's parts of the stage (empty while timing is off)
   // --- extensions (flow / egomotion / inverse depth / line pixels)
-  ImageF depth_lowres_m;               // low-resolution metric depth from optic flow
+  ImageF depth_lowres_m;               // low-resolution metric depth from optic flow (0 = unknown)
+  Intrinsics depth_lowres_intrinsics;  // of depth_lowres_m
   std::vector<float> column_depth_m;   // per-column nearest obstacle depth within the height band
   // Fast Line Finder per-pixel stage at the working size (match::FlfPixelView's layout): per pixel a
   // label word (bits 0-7 bucket in partition A, 8-15 in B, 0xFF none) and the gradient (gx, gy).
@@ -90,6 +92,7 @@ struct GpuFrame {
   const Pyramid* previous = nullptr; // the frame before, nullptr on the first frame
   const Frame* frame = nullptr;      // the CPU frame (sensor depth, original size)
   const Intrinsics* intrinsics = nullptr;  // of level 0
+  const robot::RobotState* robot = nullptr;  // the newest odometry when the frame was processed, or null
 };
 
 class GpuExtension {
@@ -121,8 +124,10 @@ class GpuStage {
   GpuStage& operator=(const GpuStage&) = delete;
 
   // Runs the frame through the GPU and fills `out`. An error (device lost, GPU stalled, a frame with no
-  // pixels) is returned, never thrown.
-  std::expected<void, std::string> process(const Frame& frame, GpuOutput& out);
+  // pixels) is returned, never thrown. `robot`: the newest odometry, for extensions that use it (the
+  // optic-flow pathway's scale); null when there is none.
+  std::expected<void, std::string> process(const Frame& frame, GpuOutput& out,
+                                           const robot::RobotState* robot = nullptr);
 
   const PyramidShape& shape() const { return shape_; }
   const std::vector<LevelSize>& sizes() const { return sizes_; }
@@ -132,7 +137,7 @@ class GpuStage {
   std::vector<ImageF> download_pyramid() const;
   // Profiling on (default: GPU timestamps, host stage times) or off (neither), from the GPU thread.
   void set_timing(bool on);
-  // A frame whose GPU work has not finished after this long is an error ("GPU stalled"); default 2 s.
+  // A frame whose GPU work has not finished after this long is an error ("GPU stalled"); default 10 s.
   void set_stall_limit_ns(int64_t ns) { stall_limit_ns_ = ns; }
   bool timing() const { return timing_; }
   const std::vector<std::unique_ptr<GpuExtension>>& extensions() const { return extensions_; }
@@ -165,7 +170,7 @@ class GpuStage {
   bool have_previous_ = false;
   std::vector<std::unique_ptr<GpuExtension>> extensions_;
   bool timing_ = true;
-  int64_t stall_limit_ns_ = 2'000'000'000;
+  int64_t stall_limit_ns_ = 10'000'000'000;
   // Which marks each extension made (the count of marks before its record(), then the total) and how
   // many stage times it appended in collect(): to tell a repeated mark name by its owner.
   std::vector<uint32_t> mark_owner_;

@@ -24,6 +24,7 @@
 
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/core/image.hpp"
+#include "mrnav/daemon/gpu_stage.hpp"
 #include "mrnav/match/grid.hpp"
 #include "mrnav/match/lines.hpp"
 #include "mrnav/match/similarity.hpp"
@@ -43,6 +44,7 @@ struct PictureInputs {
   const match::LineSet* goal_lines = nullptr;   // the goal's (on `goal_view` when given)
   const ImageU8* goal_view = nullptr;
   std::span<const match::LineCorrespondence> correspondences;  // goal index -> current index
+  std::string match_note;                       // how the lines were matched (shown on the lines picture)
   std::string caption;                          // appended to every title ("pathway flow-grid, frame 12")
   // What inverse_depth is, for its title: the optic-flow pathway's fused estimate, or a depth sensor's.
   std::string inverse_depth_what = "fused inverse depth (optic flow)";
@@ -56,6 +58,16 @@ class Pictured {
   virtual ~Pictured() = default;
   virtual void add_pictures(PictureInputs& in) const = 0;
 };
+
+// The optic-flow pathway's pictures of the last frame, downloaded from the stage's FlowGridExtension
+// (a setup-path read): the flow, the translational flow and the fused inverse depth; empty where the
+// stage has no such extension or it has no pair yet. add_to() points `in` at them.
+struct FlowPictures {
+  std::optional<FlowField> flow, translational;
+  ImageF inverse_depth;
+  void add_to(PictureInputs& in) const;
+};
+FlowPictures flow_pictures(const daemon::GpuStage& stage);
 
 // Metric depth (a depth sensor's, metres; NaN or <= 0 unknown) as inverse depth for
 // PictureInputs::inverse_depth (1/m, 0 unknown).
