@@ -11,6 +11,7 @@
 #include "mrnav/match/pmht.hpp"
 #include "mrnav/match/sme.hpp"
 #include "mrnav/nav/pathways.hpp"
+#include "mrnav/nav/pictures.hpp"
 
 namespace mrnav::nav {
 
@@ -57,7 +58,7 @@ double fit_quality(const LineRegFit& f) {
   return std::min(1.0, f.coverage / 0.5) * std::min(1.0, f.matched / 8.0);
 }
 
-class LineMatcher final : public daemon::Matcher {
+class LineMatcher final : public daemon::Matcher, public Pictured {
  public:
   LineMatcher(const daemon::DaemonConfig& c, const Goal& goal, std::shared_ptr<GoalTracker> tracker)
       : config_(c), flf_(flf_params(c)), reg_params_(line_reg_params(c)), goal_(goal.lines->lines.lines),
@@ -71,12 +72,26 @@ class LineMatcher final : public daemon::Matcher {
   }
   const char* name() const override { return "lines (FLF, pose-space EM / SME-PMHT)"; }
 
+  // The last frame's lines, the goal's, and what the matcher made of them: the line pairs of the image
+  // similarity, or the pose-space registration's count (it keeps no pairs).
+  void add_pictures(PictureInputs& in) const override {
+    in.lines = &current_;
+    in.goal_lines = &goal_;
+    in.correspondences = pairs_seen_;
+    in.match_note = note_;
+  }
+
   daemon::MatchResult match(const daemon::GpuOutput& f, const robot::RobotState& robot) override {
     tracker_->observe(robot);
+    current_.clear();
+    pairs_seen_.clear();
+    note_.clear();
     const auto& lp = f.line_pixels;
     if (lp.label.empty()) return {};
+    const int64_t t_lines = parts().begin();
     grouper_.run(match::FlfPixelView{lp.width, lp.height, lp.label, lp.grad}, flf_, current_);
     keep_longest(current_, kMaxCurrentLines);
+    parts().end("lines", t_lines);
     if (current_.size() < 4) return {};
     const auto prediction = tracker_->goal_in_robot_at(f.stamp.t_ns);
     if (int(goal_3d_.size()) < kMinLifted) {
@@ -102,6 +117,8 @@ class LineMatcher final : public daemon::Matcher {
       }
     }
     if (!fit) return {};
+    note_ = fmt::format("pose-space registration: {} of {} visible goal lines matched, coverage {:.2f}, RMS {:.1f} px",
+                        fit->matched, fit->visible, fit->coverage, fit->rms_px);
     daemon::MatchResult r;
     r.valid = true;
     r.goal_in_robot = fit->goal_in_robot;
@@ -120,6 +137,9 @@ class LineMatcher final : public daemon::Matcher {
     const match::LineMatch m =
         prediction ? match::match_pmht(goal_, current_, match::image_similarity_from_pose(*prediction, k, mount, depth))
                    : match::match_lines(goal_, current_, sme_);
+    for (const auto& c : m.correspondences)
+      if (c.weight >= 0.5) pairs_seen_.push_back(c);  // for the pictures
+    note_ = "image similarity (SME / PMHT)";
     const auto& s = m.goal_to_current;
     if (std::abs(rad2deg(s.theta)) > config_.matcher.line_max_rotation_deg || !(s.scale > 0.05 && s.scale < 5.0))
       return {};
@@ -153,6 +173,8 @@ class LineMatcher final : public daemon::Matcher {
   match::FlfGrouper grouper_;
   match::LineSet current_;
   int lost_ = 0;  // consecutive tracked frames without a confident fit
+  std::vector<match::LineCorrespondence> pairs_seen_;  // the last similarity match's, for the pictures
+  std::string note_;                                   // what the last match did, for the pictures
 };
 
 }  // namespace
