@@ -144,9 +144,17 @@ TEST(Mrnavd, RunsAsShippedAndStopsTheRobotOnSigterm) {
                             "matcher", "controller"})
     EXPECT_NE(log.find(fmt::format("profile: {} ", stage)), std::string::npos) << "no '" << stage << "' in the dump:\n" << log;
   EXPECT_NE(log.find(fmt::format("profile: {:<22} n", "gpu.pyramid")), std::string::npos) << log;
-  // No error or warning lines, and no validation messages (the tests run with the validation layer on).
+  // No error lines and no validation messages (the tests run with the validation layer on).
   EXPECT_EQ(log.find(" error "), std::string::npos) << log;
-  EXPECT_EQ(log.find(" warning "), std::string::npos) << log;
+  // One warning is allowed: the motor thread stopping the robot when a frame outlasts the 200 ms
+  // command timeout (a loaded 2-core machine running lavapipe can take that long for a frame now and
+  // then); that is the safety rule working, and DaemonInProcess tests it. Any other warning fails.
+  {
+    std::istringstream lines(log);
+    for (std::string l; std::getline(lines, l);)
+      if (l.find(" warning ") != std::string::npos)
+        EXPECT_NE(l.find("motor: stop: the newest command is"), std::string::npos) << l << "\nin\n" << log;
+  }
   EXPECT_EQ(log.find("vulkan validation"), std::string::npos) << log;
 
   // The robot's view: opened once, closed once, the last commands VEL 0, RVEL 0, STOP, CLOSE.
