@@ -1,5 +1,6 @@
 #include "mrnav/nav/flow_grid.hpp"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstring>
@@ -8,6 +9,7 @@
 #include <spdlog/spdlog.h>
 
 #include "mrnav/core/error.hpp"
+#include "mrnav/core/time.hpp"
 #include "mrnav/ego/bases.hpp"
 #include "mrnav/ego/pipeline.hpp"
 #include "mrnav/gpu/buffer.hpp"
@@ -239,7 +241,12 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
   }
   s.previous_t_ns = frame.stamp.t_ns;
 
+  // The egomotion and depth stage submits and waits itself: its passes' GPU time is reported as stages
+  // below, the rest of its time (CPU solves, uploads, submits, waits beyond the GPU's time) as the
+  // host part "ego+depth host" (the profile's; GpuStage takes both out of "collect").
+  const int64_t t_push = parts().begin();
   auto r = s.pipe.push(s.image, extras);
+  const double push_ms = parts().enabled() ? ns_to_ms(monotonic_ns() - t_push) : 0.0;
   if (!r) {
     if (!s.warned) spdlog::warn("flow-grid: the egomotion and depth stage failed: {}", r.error().what);
     s.warned = true;
@@ -250,8 +257,12 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
   if (*r) {
     const ego::PairResult& p = **r;
     last_.depth_updated = p.depth_updated;
-    if (p.ego_gpu_ms > 0) out.gpu_stages.push_back({"egomotion", p.ego_gpu_ms});
-    for (const auto& t : p.depth_stages) out.gpu_stages.push_back(t);
+    // Egomotion's GPU passes: from the image gradients and/or the flow fit with its epipolar refinement.
+    const double ego_gpu_ms = p.ego_gpu_ms + (p.flow ? p.flow->gpu_ms : 0.0);
+    double gpu_ms = ego_gpu_ms;
+    if (ego_gpu_ms > 0) out.gpu_stages.push_back({"egomotion", ego_gpu_ms});
+    for (const auto& t : p.depth_stages) out.gpu_stages.push_back(t), gpu_ms += t.gpu_ms;
+    if (parts().enabled()) parts().add("ego+depth host", std::max(0.0, push_ms - gpu_ms));
     out.gpu_ms = 0.0;
     for (const auto& t : out.gpu_stages) out.gpu_ms += t.gpu_ms;
   }

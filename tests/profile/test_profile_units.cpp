@@ -250,6 +250,10 @@ TEST(Profiler, SimulatorRunReportsEveryStage) {
   if (r.pathway != "lines") {
     EXPECT_NE(std::find(names.begin(), names.end(), "grid"), names.end());
   }
+  if (r.pathway == "flow-grid") {  // the optic-flow stages, the egomotion and depth stage's host side
+    for (const char* want : {"flow", "egomotion", "rotational subtraction", "inverse depth", "ego+depth host"})
+      EXPECT_NE(std::find(names.begin(), names.end(), want), names.end()) << "no stage " << want;
+  }
   for (const auto& f : r.frames) {
     double sum = 0;
     for (size_t i = f.first; i < f.first + f.count; ++i) sum += r.samples[i].ms;
