@@ -78,7 +78,9 @@ void expect_percentiles(const nlohmann::json& p, const std::string& what) {
 
 TEST(ProfileCli, JsonHasEveryStageWithATimeAndTheCsvPlotAndPictures) {
   const fs::path dir = test::scratch_dir();
-  const Result r = run_mrnav(dir, fmt_args({"profile", "--source", "sim:" + kScenario, "--size", "160x120", "--frames", "4",
+  // depth-grid keeps it quick (the in-process test runs the default flow-grid pathway's stages).
+  const Result r = run_mrnav(dir, fmt_args({"profile", "--source", "sim:" + kScenario, "--pathway", "depth-grid", "--size",
+                                            "160x120", "--frames", "4",
                                             "--warmup", "2", "--blocks", "2", "--json", "--csv", (dir / "p.csv").string(),
                                             "--plot", (dir / "p.png").string(), "--dump", (dir / "pics").string(),
                                             "--dump-frames", "3"}));
