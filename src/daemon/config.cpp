@@ -120,7 +120,7 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   c.flow.tau = opt_number(f, "tau", {0.01, 0.25});
   c.flow.theta = opt_number(f, "theta", {0.01, 1});
   c.flow.epsilon = opt_number(f, "epsilon", {0, 1});
-  c.flow.median = opt_int(f, "median", {0, 7});
+  c.flow.median = opt_int(f, "median", {0, 2});
 
   const Table e = root.table("ego");
   c.ego.bases = e.string("bases", c.ego.bases);
