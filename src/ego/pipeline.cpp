@@ -250,7 +250,7 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push(const ImageF& frame, co
   if (extras.flow) {
     t0 = monotonic_ns();
     c0 = cpu_ns();
-    const bool measure = observable && chosen.confidence >= params_.min_confidence;
+    const bool measure = observable && chosen.confidence >= params_.min_confidence && extras.measure_depth;
     if (auto r = submit_and_wait([&](gpu::CommandList& cmd) { depth_.record(cmd, grid_u_, grid_v_, res.motion, measure); },
                                  &res.depth_stages);
         !r)

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 
 #include <fmt/core.h>
@@ -111,6 +112,11 @@ class OdometryHistory {
 // obstacles. A pixel is kept only where its four neighbours are kept and within kEdgeRel of it
 // (relative); this also drops isolated pixels.
 constexpr double kSigmas = 2.0;
+// Shortest camera displacement between two frames that measures depth (1 cm: a tenth of a pixel of
+// flow for a point 3 m away 30 degrees off the axis at 320x240). In lab-6m, measuring on shorter
+// baselines let the fused depth of a robot slowing down or turning in place at the goal drift by
+// about a metre (the goal estimate moved 1 m behind the goal and the run ended 1.43 m short).
+constexpr double kMinBaselineM = 0.01;
 constexpr float kEdgeRel = 0.05f;
 
 void obstacle_depth(const ego::DepthState& state, const Intrinsics& k, const CameraMount& mount,
@@ -236,6 +242,9 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
         extras.distance = ((*b) * mount - (*a) * mount).norm();
         last_.metric_from_odometry = true;
         last_.distance_m = *extras.distance;
+        // A baseline this short measures nothing at the grid's range (and the odometry's extrapolation
+        // error is a large part of it while the robot starts, stops or turns in place): keep the depth.
+        if (*extras.distance < kMinBaselineM) extras.measure_depth = false;
       }
     }
   }

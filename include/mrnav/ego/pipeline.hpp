@@ -55,6 +55,7 @@ struct PairExtras {
   const FlowField* flow = nullptr;       // flow of A into B (unknown = NaN or > 1e9), for the fit and depth
   std::optional<double> distance;        // the camera's displacement A -> B from odometry, metres
   const ImageF* depth_a = nullptr;       // a depth image of A (metres, 0 = none): the basis for this pair
+  bool measure_depth = true;             // false: keep the fused depth (propagated), measure none
 };
 
 struct PairResult {
