@@ -38,12 +38,7 @@ constexpr int64_t kMs = 1'000'000;
 const std::string kMrnavd = std::string(MRNAV_BINARY_DIR) + "/bin/mrnavd";
 const std::string kShippedConfig = std::string(MRNAV_SOURCE_DIR) + "/config/mrnavd.toml";
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+using test::slurp;
 
 struct Child {
   pid_t pid = -1;
@@ -152,8 +147,9 @@ TEST(Mrnavd, RunsAsShippedAndStopsTheRobotOnSigterm) {
   {
     std::istringstream lines(log);
     for (std::string l; std::getline(lines, l);)
-      if (l.find(" warning ") != std::string::npos)
+      if (l.find(" warning ") != std::string::npos) {
         EXPECT_NE(l.find("motor: stop: the newest command is"), std::string::npos) << l << "\nin\n" << log;
+      }
   }
   EXPECT_EQ(log.find("vulkan validation"), std::string::npos) << log;
 

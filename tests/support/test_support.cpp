@@ -2,6 +2,10 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
+#include <sstream>
+
+#include <sys/wait.h>
 #include <random>
 
 #include <fmt/core.h>
@@ -104,6 +108,25 @@ std::filesystem::path scratch_dir() {
   fs::remove_all(dir, ec);
   fs::create_directories(dir);
   return dir;
+}
+
+std::string slurp(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+CliResult run_mrnav(const std::filesystem::path& dir, const std::string& args) {
+  const std::filesystem::path out = dir / "stdout.txt", err = dir / "stderr.txt";
+  const std::string cmd = std::string(MRNAV_BINARY_DIR) + "/bin/mrnav --log-level warn " + args + " > " + out.string() +
+                          " 2> " + err.string();
+  const int raw = std::system(cmd.c_str());
+  CliResult r;
+  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  r.out = slurp(out);
+  r.err = slurp(err);
+  return r;
 }
 
 }  // namespace mrnav::test

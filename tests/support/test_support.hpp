@@ -55,4 +55,15 @@ std::optional<std::filesystem::path> data_file(const std::string& relative);
 // A scratch directory unique to the running test, removed at the start of each use.
 std::filesystem::path scratch_dir();
 
+// A file's whole contents ("" when it cannot be read).
+std::string slurp(const std::filesystem::path& p);
+
+// Runs the built `mrnav --log-level warn ARGS` through the shell; stdout and stderr go through files
+// in dir.
+struct CliResult {
+  int status = -1;  // exit status, -1 when it did not exit normally
+  std::string out, err;
+};
+CliResult run_mrnav(const std::filesystem::path& dir, const std::string& args);
+
 }  // namespace mrnav::test

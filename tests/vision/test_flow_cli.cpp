@@ -24,30 +24,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int status = -1;
-  std::string out, err;
-};
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// Runs the built `mrnav` with args; its stdout and stderr go through files in dir.
-Result run_mrnav(const fs::path& dir, const std::string& args) {
-  const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-  const std::string cmd = std::string(MRNAV_BINARY_DIR) + "/bin/mrnav --log-level warn " + args + " > " + out.string() +
-                          " 2> " + err.string();
-  const int raw = std::system(cmd.c_str());
-  Result r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  r.out = slurp(out);
-  r.err = slurp(err);
-  return r;
-}
+using Result = test::CliResult;
+using test::run_mrnav;
+using test::slurp;
 
 int lines(const std::string& s) {
   int n = 0;
