@@ -171,6 +171,7 @@ struct FlowGridExtension::State {
   OdometryHistory odometry;
   bool warned = false;
   CameraMount mount;
+  match::GridParams band;  // the flow-grid pathway's obstacle height band
   ImageF scratch;
 };
 
@@ -188,6 +189,7 @@ void FlowGridExtension::setup(gpu::Context& ctx, const std::vector<daemon::Level
                                                : ego::load_bases(config_.ego.bases, camera.intrinsics);
   s_ = std::make_unique<State>(ctx, w, h, flow_params_, camera, std::move(bases), ego_params(config_));
   s_->mount = camera.mount;
+  s_->band = flow_grid_params(config_);
   const size_t bytes = size_t(w) * size_t(h) * sizeof(float);
   s_->mapped = s_->flow.u().mapped() != nullptr;
   if (!s_->mapped) {
@@ -276,9 +278,8 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
     for (const auto& t : out.gpu_stages) out.gpu_ms += t.gpu_ms;
   }
   const ego::DepthOutputs o = s.pipe.depth().outputs();
-  const match::GridParams band = flow_grid_params(config_);
   obstacle_depth(s.pipe.depth().fused(), s.pipe.depth().intrinsics(), s.mount, s.pipe.depth().params().confident,
-                 band.z_min, band.z_max, s.scratch, out.depth_lowres_m);
+                 s.band.z_min, s.band.z_max, s.scratch, out.depth_lowres_m);
   out.depth_lowres_intrinsics = s.pipe.depth().intrinsics();
   out.column_depth_m.resize(o.columns.size());
   for (size_t i = 0; i < o.columns.size(); ++i) {

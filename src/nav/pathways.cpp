@@ -171,17 +171,24 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     // near its prediction. The tracked one is reported unless the global one lies elsewhere and is
     // clearly the better match: then it is reported, as a vote against the estimate (GoalTracker), so
     // that a wrong estimate is replaced once several views agree on another pose.
-    auto m = acquire_.match(*current);
-    if (!m) return {};
-    if (const auto prediction = tracker_->goal_in_robot_at(f.stamp.t_ns)) {
-      auto near = track_.match(*current, prediction->inverse());
+    const auto prediction = tracker_->goal_in_robot_at(f.stamp.t_ns);
+    std::optional<match::GridMatch> near;
+    if (prediction) {
+      if (auto n = track_.match(*current, prediction->inverse())) near = std::move(*n);
+    }
+    std::optional<match::GridMatch> m;
+    if (flow && near) {
+      // Flow depth aliases: a far view's wrong optimum can win by the margin on several views in a row,
+      // so the flow pathway keeps to the tracked optimum once it has an estimate (no global search).
+      m = std::move(near);
+    } else {
+      auto global = acquire_.match(*current);
+      if (!global) return {};
+      m = std::move(*global);
       if (near) {
         const Pose2 d = near->goal_in_current.inverse() * m->goal_in_current;
         const bool elsewhere = std::hypot(d.x, d.y) > gate_m_ || std::abs(d.theta) > gate_rad_;
-        // Flow depth aliases: a far view's wrong optimum can win by the margin on several views in a
-        // row, so the flow pathway keeps to the tracked optimum once it has an estimate.
-        if (flow || !elsewhere || m->score <= near->score + kGlobalMargin || m->confidence < near->confidence)
-          m = std::move(near);
+        if (!elsewhere || m->score <= near->score + kGlobalMargin || m->confidence < near->confidence) m = std::move(near);
       }
     }
     daemon::MatchResult r;
