@@ -128,6 +128,9 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   c.ego.robust = e.string("robust", c.ego.robust, {"huber", "tukey", "none"});
   c.ego.irls_iterations = int_key(e, "irls_iterations", c.ego.irls_iterations, {0, 20});
   c.ego.fusion = e.boolean("fusion", c.ego.fusion);
+  c.ego.keyframe_m = e.number("keyframe_m", c.ego.keyframe_m, {0, 2});
+  c.ego.keyframe_deg = e.number("keyframe_deg", c.ego.keyframe_deg, {0, 45});
+  c.ego.keyframe_s = e.number("keyframe_s", c.ego.keyframe_s, {0, 10});
 
   const Table r = root.table("representation");
   auto& rep = c.representation;
@@ -193,6 +196,11 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   ctl.flow_min_confidence = k.number("flow_min_confidence", ctl.flow_min_confidence, {0, 1});
   ctl.flow_gate_frames = int_key(k, "flow_gate_frames", ctl.flow_gate_frames, {1, 1000});
   ctl.flow_search_s = k.number("flow_search_s", ctl.flow_search_s, {1, 86400});
+  ctl.flow_search_turn_degps = k.number("flow_search_turn_degps", ctl.flow_search_turn_degps, {0, 90});
+  ctl.flow_bridge_stop_m = k.number("flow_bridge_stop_m", ctl.flow_bridge_stop_m, {0, 10});
+  ctl.flow_fusion_gain = k.number("flow_fusion_gain", ctl.flow_fusion_gain, {0.01, 1});
+  ctl.flow_gate_m = k.number("flow_gate_m", ctl.flow_gate_m, {0.01, 20});
+  ctl.flow_gate_deg = k.number("flow_gate_deg", ctl.flow_gate_deg, {0.1, 180});
   ctl.no_progress_s = k.number("no_progress_s", ctl.no_progress_s, {1, 86400});
   ctl.progress_m = k.number("progress_m", ctl.progress_m, {0, 10});
   ctl.timeout_s = k.number("timeout_s", ctl.timeout_s, {1, 86400});

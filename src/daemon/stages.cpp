@@ -18,7 +18,9 @@ MotorCommand CpuStage::run(const GpuOutput& frame, const robot::RobotState& robo
   parts.set_enabled(timing_);
   const int64_t t0 = times_.begin();
   match_ = matcher_->match(frame, robot);
-  match_.stamp = frame.stamp;
+  // The frame the match holds at: the matcher's say (the optic-flow depth belongs to an earlier frame),
+  // else this one.
+  if (match_.stamp.id == 0) match_.stamp = frame.stamp;
   const int64_t t1 = times_.begin();
   MotorCommand c = controller_->update(match_, robot, clock_.now_ns());
   c.source = frame.stamp;

@@ -291,9 +291,13 @@ daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match
     return c;
   }
 
-  // Stop rules, counted on frames that had a confident match.
+  // Stop rules, counted on frames that had a confident match (or, with bridge_stop_m, were bridged by
+  // a short stretch of odometry since the last one).
   const bool within = rho <= params_.stop_position_m && std::abs(g->theta) <= params_.stop_heading_rad;
-  within_run_ = confident && fixed && within ? within_run_ + 1 : (confident ? 0 : within_run_);
+  const bool bridged = params_.bridge_stop_m > 0.0 && !confident && tracker_->last_fix_ns() > 0 &&
+                       tracker_->travelled_since_fix() <= params_.bridge_stop_m;
+  const bool counts = (confident && fixed) || bridged;
+  within_run_ = counts && within ? within_run_ + 1 : (confident || bridged ? 0 : within_run_);
   const bool residual_ok = params_.residual_stop > 0.0 && std::isfinite(goal_residual_) && match.valid &&
                            match.residual <= params_.residual_stop * goal_residual_;
   residual_run_ = residual_ok ? residual_run_ + 1 : 0;
@@ -317,6 +321,9 @@ daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match
   if (since_fix_s > 2.0 * params_.bridge_s) factor = 0.0;
   else if (since_fix_s > params_.bridge_s || tracker_->travelled_since_fix() > params_.bridge_m)
     factor = params_.weak_speed_factor;
+  // The optic-flow pathway (bridge_stop_m > 0) sees nothing standing: it goes on at the weak speed on
+  // a short stretch of odometry since the last match (which also turns it to the goal's heading).
+  if (factor == 0.0 && bridged) factor = params_.weak_speed_factor;
   if (factor == 0.0) return c;
   command_for(*g, factor, c.v_mps, c.w_radps);
   return c;

@@ -112,11 +112,12 @@ class OdometryHistory {
 // obstacles. A pixel is kept only where its four neighbours are kept and within kEdgeRel of it
 // (relative); this also drops isolated pixels.
 constexpr double kSigmas = 2.0;
-// Shortest camera displacement between two frames that measures depth (1 cm: a tenth of a pixel of
-// flow for a point 3 m away 30 degrees off the axis at 320x240). In lab-6m, measuring on shorter
-// baselines let the fused depth of a robot slowing down or turning in place at the goal drift by
-// about a metre (the goal estimate moved 1 m behind the goal and the run ended 1.43 m short).
-constexpr double kMinBaselineM = 0.01;
+// Shortest camera displacement between two frames that measures depth: half the keyframe distance
+// (7.5 cm by default), at least 1 cm (a tenth of a pixel of flow for a point 3 m away 30 degrees off the
+// axis at 320x240). The keyframes that time or a turn starts come with shorter baselines: they carry
+// the fused depth along but do not measure. In lab-6m, measuring on short baselines let the fused
+// depth of a robot slowing down or turning in place at the goal drift by about a metre.
+double min_baseline_m(const daemon::DaemonConfig& c) { return std::max(0.01, 0.5 * c.ego.keyframe_m); }
 constexpr float kEdgeRel = 0.05f;
 
 void obstacle_depth(const ego::DepthState& state, const Intrinsics& k, const CameraMount& mount,
@@ -167,8 +168,16 @@ struct FlowGridExtension::State {
   gpu::Buffer image_back, u_back, v_back;  // readback copies where device memory is not mapped
   bool mapped = true;
   bool pair = false;  // this frame's record() recorded a flow
-  int64_t previous_t_ns = 0;
+  bool key = false;   // this frame is a keyframe (its record() ran the flow)
+  int64_t previous_t_ns = 0;  // the last keyframe's capture time
   OdometryHistory odometry;
+  // Keyframes: the last one (its stamp and camera pose), the frame the depth belongs to (the first of
+  // the last pair), and the previous frame's pose (to see the robot come to rest).
+  bool have_key = false;
+  daemon::FrameStamp key_stamp, depth_stamp;
+  std::optional<Pose2> key_pose, depth_pose, previous_pose;
+  ImageF depth;                     // the last keyframe pair's outputs, handed out until the next
+  std::vector<float> columns;
   bool warned = false;
   CameraMount mount;
   match::GridParams band;  // the flow-grid pathway's obstacle height band
@@ -201,9 +210,35 @@ void FlowGridExtension::setup(gpu::Context& ctx, const std::vector<daemon::Level
                config_.flow.preset, config_.ego.scale == "odometry" ? "odometry" : "the bases");
 }
 
+bool FlowGridExtension::is_keyframe(const daemon::GpuFrame& frame) {
+  State& s = *s_;
+  if (frame.robot) s.odometry.observe(*frame.robot);
+  const std::optional<Pose2> pose = s.odometry.at(frame.stamp.t_ns);
+  const std::optional<Pose2> previous = s.previous_pose;
+  s.previous_pose = pose;
+  const auto& e = config_.ego;
+  if (!s.have_key || !pose || !s.key_pose || (e.keyframe_m <= 0 && e.keyframe_deg <= 0 && e.keyframe_s <= 0))
+    return true;
+  // The camera's displacement: its position on the robot moves with the robot's turn as well.
+  const Eigen::Vector2d mount(s.mount.forward, 0.0);
+  auto moved = [&](const Pose2& a, const Pose2& b) { return ((b * mount) - (a * mount)).norm(); };
+  auto turned = [](const Pose2& a, const Pose2& b) { return std::abs(wrap_angle(b.theta - a.theta)); };
+  if (e.keyframe_s > 0 && ns_to_s(frame.stamp.t_ns - s.key_stamp.t_ns) >= e.keyframe_s) return true;
+  if (e.keyframe_m > 0 && moved(*s.key_pose, *pose) >= e.keyframe_m) return true;
+  if (e.keyframe_deg > 0 && rad2deg(turned(*s.key_pose, *pose)) >= e.keyframe_deg) return true;
+  // Come to rest: keyframes until the depth belongs to this pose (the pair of a keyframe here with the
+  // last one, then a pair here with no motion, which keeps the depth in this frame's view).
+  const bool resting = previous && moved(*previous, *pose) < kRestM && turned(*previous, *pose) < deg2rad(kRestDeg);
+  return resting && (!s.depth_pose || moved(*s.depth_pose, *pose) >= kRestM ||
+                     turned(*s.depth_pose, *pose) >= deg2rad(kRestDeg));
+}
+
 void FlowGridExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) {
   State& s = *s_;
   const gpu::Buffer& level0 = frame.current->levels[0];
+  s.key = is_keyframe(frame);
+  s.pair = false;
+  if (!s.key) return;  // collect() hands out the last keyframe pair's depth again
   s.pair = s.flow.record_frame(cmd, level0);  // marks "pyramid" (its own) and "flow"
   if (s.mapped) {
     // the flow written by TV-L1 (and level 0 by the GPU stage), read by the CPU after the fence
@@ -224,13 +259,18 @@ void FlowGridExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& fr
 
 void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput& out) {
   State& s = *s_;
+  if (!s.key) {
+    last_ = {};
+    hand_out(out);
+    return;
+  }
   const size_t bytes = s.image.bytes();
   std::memcpy(s.image.data(), (s.mapped ? frame.current->levels[0] : s.image_back).mapped(), bytes);
-  if (frame.robot) s.odometry.observe(*frame.robot);
 
   ego::PairExtras extras;
   last_ = {};
   last_.pair = s.pair;
+  last_.keyframe = true;
   if (s.pair) {
     std::memcpy(s.field.u.data(), (s.mapped ? s.flow.u() : s.u_back).mapped(), bytes);
     std::memcpy(s.field.v.data(), (s.mapped ? s.flow.v() : s.v_back).mapped(), bytes);
@@ -246,11 +286,17 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
         last_.distance_m = *extras.distance;
         // A baseline this short measures nothing at the grid's range (and the odometry's extrapolation
         // error is a large part of it while the robot starts, stops or turns in place): keep the depth.
-        if (*extras.distance < kMinBaselineM) extras.measure_depth = false;
+        if (*extras.distance < min_baseline_m(config_)) extras.measure_depth = false;
       }
     }
   }
   s.previous_t_ns = frame.stamp.t_ns;
+  // The pair's depth belongs to its first frame, the last keyframe.
+  const daemon::FrameStamp pair_first = s.key_stamp;
+  const std::optional<Pose2> pair_first_pose = s.key_pose;
+  s.have_key = true;
+  s.key_stamp = frame.stamp;
+  s.key_pose = s.previous_pose;
 
   // The egomotion and depth stage submits and waits itself: its passes' GPU time is reported as stages
   // below, the rest of its time (CPU solves, uploads, submits, waits beyond the GPU's time) as the
@@ -261,8 +307,15 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
   if (!r) {
     if (!s.warned) spdlog::warn("flow-grid: the egomotion and depth stage failed: {}", r.error().what);
     s.warned = true;
-    out.depth_lowres_m = ImageF();
-    out.column_depth_m.clear();
+    s.depth = ImageF();
+    s.columns.clear();
+    s.depth_stamp = {};
+    s.depth_pose.reset();
+    hand_out(out);
+    return;
+  }
+  if (!*r) {  // the first frame: no pair yet
+    hand_out(out);
     return;
   }
   if (*r) {
@@ -279,14 +332,24 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
   }
   const ego::DepthOutputs o = s.pipe.depth().outputs();
   obstacle_depth(s.pipe.depth().fused(), s.pipe.depth().intrinsics(), s.mount, s.pipe.depth().params().confident,
-                 s.band.z_min, s.band.z_max, s.scratch, out.depth_lowres_m);
-  out.depth_lowres_intrinsics = s.pipe.depth().intrinsics();
-  out.column_depth_m.resize(o.columns.size());
+                 s.band.z_min, s.band.z_max, s.scratch, s.depth);
+  s.columns.resize(o.columns.size());
   for (size_t i = 0; i < o.columns.size(); ++i) {
     // GridBuilder's column convention: forward distance from the camera along the robot's x axis.
     const Eigen::Vector4f& c = o.columns[i];
-    out.column_depth_m[i] = c[0] > 0.0f ? std::max(0.0f, c[1] - float(s.mount.forward)) : 0.0f;
+    s.columns[i] = c[0] > 0.0f ? std::max(0.0f, c[1] - float(s.mount.forward)) : 0.0f;
   }
+  s.depth_stamp = pair_first;
+  s.depth_pose = pair_first_pose;
+  hand_out(out);
+}
+
+void FlowGridExtension::hand_out(daemon::GpuOutput& out) const {
+  const State& s = *s_;
+  out.depth_lowres_m = s.depth;  // same size every time: the copy reuses out's storage
+  out.depth_lowres_intrinsics = s.pipe.depth().intrinsics();
+  out.column_depth_m = s.columns;
+  out.depth_stamp = s.depth_stamp;
 }
 
 FlowField FlowGridExtension::flow() const { return s_ ? s_->field : FlowField(); }

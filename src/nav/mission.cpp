@@ -158,11 +158,13 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
   } else {
     // Record the goal as mrnavd --record-goal would, driving up to the goal pose: kApproachFrames
     // frames kApproachStepM apart along the goal's heading (the optic-flow depth needs the motion;
-    // the odometry is exact), the last at the goal; then two frames standing there: the goal (the
-    // flow depth of a pair belongs to its first frame, so the goal pose's comes with the pair after
-    // it) and the residual at the goal itself (a different noise draw where the scenario has camera
-    // noise).
-    constexpr int kApproachFrames = 40;
+    // the odometry is exact), the last at the goal; then frames standing there until the flow depth
+    // belongs to the goal pose (the depth of a pair belongs to its first frame, a keyframe: standing,
+    // a keyframe pair with the last one, then one with no motion), which is the goal; and one more
+    // frame there for the residual at the goal itself (a different noise draw where the scenario has
+    // camera noise).
+    constexpr int kApproachFrames = 80;
+    constexpr int kMaxRestFrames = 10;
     constexpr double kApproachStepM = 0.03;
     daemon::GpuStage stage(*ctx_, config_.pipeline.shape, config_.camera.intrinsics, all_gpu_extensions(config_));
     Camera camera(*scene_, scenario_, config_, true);
@@ -170,8 +172,10 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
     daemon::GpuOutput out[2];
     ImageU8 view;
     const int64_t period = to_ns(1.0 / options_.fps);
+    const uint64_t first_id = 1'000'000, at_goal_id = first_id + kApproachFrames - 1;
     robot::RobotState odometry;
-    for (int i = 0; i <= kApproachFrames + 1; ++i) {
+    bool have_goal = false;
+    for (int i = 0; i < kApproachFrames + kMaxRestFrames + 1; ++i) {
       const int k = std::min(i, kApproachFrames - 1);
       const Pose2 pose = scenario_.robot.goal * Pose2{-kApproachStepM * (kApproachFrames - 1 - k), 0.0, 0.0};
       const int64_t t = int64_t(i) * period;
@@ -179,11 +183,16 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
       odometry.sips = uint64_t(i + 1);
       odometry.odometry = pose;
       odometry.v_mps = i < kApproachFrames - 1 ? kApproachStepM / ns_to_s(period) : 0.0;
-      camera.capture(pose, uint64_t(1'000'000 + i), t, f);
-      daemon::GpuOutput& o = out[i <= kApproachFrames ? 0 : 1];
+      camera.capture(pose, first_id + uint64_t(i), t, f);
+      daemon::GpuOutput& o = out[have_goal ? 1 : 0];
       if (auto r = stage.process(f, o, &odometry); !r) throw Error(fmt::format("mission: recording the goal: {}", r.error()));
-      if (i == kApproachFrames) view = camera.last().grey;
+      if (have_goal) break;  // the residual frame
+      if (i == kApproachFrames - 1) view = camera.last().grey;
+      have_goal = i >= kApproachFrames - 1 && out[0].depth_stamp.id >= at_goal_id;
     }
+    if (!have_goal)
+      throw Error(fmt::format("mission: recording the goal: the optic-flow depth did not reach the goal pose in {} frames "
+                              "standing there", kMaxRestFrames));
     goal_ = goal_from_frames(config_, out[0], &out[1]);
     goal_.view = std::move(view);
     goal_.world_pose = scenario_.robot.goal;
@@ -225,7 +234,7 @@ MissionResult MissionRunner::run(const Pose2& start) {
     if (ec) throw Error(fmt::format("--dump {}: {}", options_.dump_dir.string(), ec.message()));
     log.open(options_.dump_dir / "frames.csv");
     log << "frame,t,true_x,true_y,true_theta_deg,odom_x,odom_y,odom_theta_deg,match_valid,confidence,residual,"
-           "match_x,match_y,match_theta_deg,estimate,est_x,est_y,est_theta_deg,v,w_deg\n";
+           "match_x,match_y,match_theta_deg,match_frame,estimate,est_x,est_y,est_theta_deg,v,w_deg\n";
   }
 
   const int64_t tick = to_ns(options_.tick_s);
@@ -301,11 +310,12 @@ MissionResult MissionRunner::run(const Pose2& start) {
       res.path.push_back(ps);
       if (log.is_open()) {
         const Pose2& e = ps.goal_estimate;
-        log << fmt::format("{},{:.3f},{:.4f},{:.4f},{:.2f},{:.4f},{:.4f},{:.2f},{},{:.3f},{:.4f},{:.4f},{:.4f},{:.2f},{},{:.4f},{:.4f},"
-                           "{:.2f},{:.3f},{:.2f}\n",
+        log << fmt::format("{},{:.3f},{:.4f},{:.4f},{:.2f},{:.4f},{:.4f},{:.2f},{},{:.3f},{:.4f},{:.4f},{:.4f},{:.2f},{},{},{:.4f},"
+                           "{:.4f},{:.2f},{:.3f},{:.2f}\n",
                            out.stamp.id, ps.t, ps.truth.x, ps.truth.y, rad2deg(ps.truth.theta), ps.odometry.x,
                            ps.odometry.y, rad2deg(ps.odometry.theta), int(m.valid), m.confidence, m.residual,
-                           m.goal_in_robot.x, m.goal_in_robot.y, rad2deg(m.goal_in_robot.theta), int(ps.has_estimate),
+                           m.goal_in_robot.x, m.goal_in_robot.y, rad2deg(m.goal_in_robot.theta), m.stamp.id,
+                           int(ps.has_estimate),
                            e.x, e.y, rad2deg(e.theta), cmd.v_mps, rad2deg(cmd.w_radps));
         if (options_.dump_every > 0 && res.frames % options_.dump_every == 1) {
           // Pictures (nav/pictures.hpp): the camera image, the sensor depth, what the matcher built.

@@ -155,8 +155,13 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
 
   daemon::MatchResult match(const daemon::GpuOutput& f, const robot::RobotState& robot) override {
     tracker_->observe(robot);
-    last_.reset();
     const bool flow = input_ == DepthInput::Flow;
+    // The optic-flow depth belongs to an earlier frame (a keyframe) and comes again until the next
+    // keyframe pair: each depth is matched once, at its own frame's time.
+    const daemon::FrameStamp stamp = flow ? f.depth_stamp : f.stamp;
+    if (flow && (stamp.id == 0 || stamp.id == last_depth_id_)) return {};
+    last_depth_id_ = stamp.id;
+    last_.reset();
     const ImageF& depth = flow ? f.depth_lowres_m : f.sensor_depth_m;
     if (depth.empty() || !ensure_builder(flow ? f.depth_lowres_intrinsics : camera_.scaled(depth.width(), depth.height())))
       return {};
@@ -171,7 +176,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     // near its prediction. The tracked one is reported unless the global one lies elsewhere and is
     // clearly the better match: then it is reported, as a vote against the estimate (GoalTracker), so
     // that a wrong estimate is replaced once several views agree on another pose.
-    const auto prediction = tracker_->goal_in_robot_at(f.stamp.t_ns);
+    const auto prediction = tracker_->goal_in_robot_at(stamp.t_ns);
     std::optional<match::GridMatch> near;
     if (prediction) {
       if (auto n = track_.match(*current, prediction->inverse())) near = std::move(*n);
@@ -197,6 +202,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     r.confidence = m->confidence;
     r.overlap = m->overlap;
     r.residual = 1.0 - m->score;
+    r.stamp = stamp;
     last_->second = r;
     return r;
   }
@@ -239,6 +245,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
   match::GridParams params_;
   std::optional<match::GridBuilder> builder_;
   std::pair<int, int> failed_size_{0, 0};
+  uint64_t last_depth_id_ = 0;  // the optic-flow depth last matched
   match::GridMatcher acquire_, track_;
   std::shared_ptr<GoalTracker> tracker_;
   match::OccupancyGrid goal_;  // a copy: the Goal may not outlive the matcher
@@ -269,6 +276,11 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
       cp.min_confidence = config.controller.flow_min_confidence;
       cp.gate_frames = config.controller.flow_gate_frames;
       cp.search_s = config.controller.flow_search_s;
+      cp.search_turn_radps = deg2rad(config.controller.flow_search_turn_degps);
+      cp.bridge_stop_m = config.controller.flow_bridge_stop_m;
+      cp.fusion_gain = config.controller.flow_fusion_gain;
+      cp.gate_m = config.controller.flow_gate_m;
+      cp.gate_rad = deg2rad(config.controller.flow_gate_deg);
     }
     residual = g->residual;
   } else {

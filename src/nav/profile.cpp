@@ -189,6 +189,9 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
 
   config = opt.config_file.empty() ? daemon::parse_config("", "built-in defaults") : daemon::load_config(opt.config_file);
   config.flow.preset = opt.preset;
+  // Every frame a keyframe (the flow-grid pathway's flow, egomotion and depth on every frame): the
+  // profile measures what one such frame costs, the pipeline's worst case, on every frame it times.
+  config.ego.keyframe_m = config.ego.keyframe_deg = config.ego.keyframe_s = 0.0;
   pathway = opt.pathway;
   if (pathway.empty()) {
     try {

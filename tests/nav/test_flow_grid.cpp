@@ -1,8 +1,9 @@
 // The flow-grid pathway's GPU extension (nav/flow_grid.hpp) on a rendered straight drive in lab-6m at
-// 320x240: TV-L1 -> egomotion -> fused inverse depth, scaled by the odometry handed to GpuStage::process,
-// must give metric obstacle depth that agrees with the renderer's truth. (Its grid matches are not
-// tested here: they are right only near the goal and along the approach line, which is why the pathway
-// does not reach the goal yet; README, "Closed-loop navigation".)
+// 320x240: TV-L1 -> egomotion -> fused inverse depth between keyframes, scaled by the odometry handed to
+// GpuStage::process, must give metric obstacle depth that agrees with the renderer's truth at the frame
+// the depth belongs to (GpuOutput::depth_stamp). (Its grid matches are not tested here: they are right
+// from about 3 m of the goal along the approach line and biased by about 0.1 m sideways, which is why
+// the pathway does not reach the goal yet; README, "Closed-loop navigation".)
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -26,7 +27,7 @@ namespace {
 class FlowGrid : public test::GpuTest {};
 
 // Drives `poses` (0.1 s apart) through a GPU stage with the flow-grid extension, calling back with each
-// frame's outputs and the truth depth of the previous frame (the depth of a pair belongs to its first).
+// frame's outputs and the truth depth of every frame so far (index = frame id - 1).
 template <typename F>
 void drive(gpu::Context& ctx, const sim::Scenario& s, const daemon::DaemonConfig& c, const std::vector<Pose2>& poses,
            F&& each) {
@@ -37,12 +38,14 @@ void drive(gpu::Context& ctx, const sim::Scenario& s, const daemon::DaemonConfig
   daemon::GpuStage stage(ctx, c.pipeline.shape, c.camera.intrinsics, std::move(ex));
   const Intrinsics k = c.camera.intrinsics.scaled(c.pipeline.shape.width, c.pipeline.shape.height);
   sim::Renderer r(scene, k, {2, 1, s.noise, s.seed});
-  sim::RenderedFrame rf, previous;
+  sim::RenderedFrame rf;
+  std::vector<ImageF> truth;
   daemon::Frame f;
   daemon::GpuOutput out;
   robot::RobotState odometry;
   for (size_t i = 0; i < poses.size(); ++i) {
     r.render(sim::camera_pose(poses[i], s.camera.mount), uint64_t(i + 1), false, rf);
+    truth.push_back(rf.depth);
     f.shape(k.width, k.height, vision::PixelFormat::Grey, k.width);
     std::memcpy(f.pixels.data(), rf.grey.data(), f.bytes());
     f.stamp = {uint64_t(i + 1), int64_t(i) * 100'000'000};
@@ -52,26 +55,37 @@ void drive(gpu::Context& ctx, const sim::Scenario& s, const daemon::DaemonConfig
     odometry.v_mps = i > 0 ? (poses[i].translation() - poses[i - 1].translation()).norm() / 0.1 : 0.0;
     auto e = stage.process(f, out, &odometry);
     ASSERT_TRUE(e) << e.error();
-    if (i > 0) each(i, *fg, out, previous, k);
-    std::swap(previous, rf);
+    if (i > 0) each(i, *fg, out, truth, k);
   }
 }
 
 TEST_F(FlowGrid, MetricObstacleDepthAgreesWithTheTruth) {
   const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
   const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 320, 240);
-  // 2 m before the goal, 3 cm per frame along the goal's heading.
+  ASSERT_GT(c.ego.keyframe_m, 0.0);
+  // 2.5 m before the goal, 3 cm per frame along the goal's heading: a keyframe every keyframe_m.
   std::vector<Pose2> poses;
-  for (int i = 0; i < 25; ++i) poses.push_back(s.robot.goal * Pose2{-2.0 + 0.03 * i, 0.0, 0.0});
+  for (int i = 0; i < 50; ++i) poses.push_back(s.robot.goal * Pose2{-2.5 + 0.03 * i, 0.0, 0.0});
   std::vector<double> rel;
-  size_t metric = 0, last_valid = 0;
+  size_t keyframes = 0, last_valid = 0;
+  uint64_t previous_key = 1, depth_id = 0;
   drive(ctx(), s, c, poses, [&](size_t i, const FlowGridExtension& fg, const daemon::GpuOutput& out,
-                                const sim::RenderedFrame& truth, const Intrinsics& k) {
-    metric += fg.last().metric_from_odometry;
-    EXPECT_NEAR(fg.last().distance_m, 0.03, 1e-3) << "frame " << i << ": the camera's displacement from odometry";
-    if (i < 15) return;  // let the fusion settle
+                                const std::vector<ImageF>& truth, const Intrinsics& k) {
+    if (!fg.last().keyframe) {
+      EXPECT_EQ(out.depth_stamp.id, depth_id) << "frame " << i << ": between keyframes the last depth comes again";
+      return;
+    }
+    ++keyframes;
+    EXPECT_TRUE(fg.last().pair && fg.last().metric_from_odometry) << "frame " << i;
+    EXPECT_GE(fg.last().distance_m, c.ego.keyframe_m - 1e-6) << "frame " << i << ": the keyframe baseline";
+    EXPECT_LT(fg.last().distance_m, c.ego.keyframe_m + 0.03 + 1e-6) << "frame " << i;
+    EXPECT_EQ(out.depth_stamp.id, previous_key) << "frame " << i << ": the depth belongs to the keyframe before";
+    previous_key = i + 1;
+    depth_id = out.depth_stamp.id;
+    if (i < 20) return;  // let the fusion settle
     const ImageF& d = out.depth_lowres_m;
     ASSERT_FALSE(d.empty());
+    const ImageF& z_true = truth.at(out.depth_stamp.id - 1);
     const Intrinsics& lk = out.depth_lowres_intrinsics;
     size_t valid = 0;
     for (int y = 0; y < d.height(); ++y)
@@ -80,13 +94,14 @@ TEST_F(FlowGrid, MetricObstacleDepthAgreesWithTheTruth) {
         ++valid;
         const int tx = std::clamp(int(std::lround((x + 0.5) * k.width / lk.width - 0.5)), 0, k.width - 1);
         const int ty = std::clamp(int(std::lround((y + 0.5) * k.height / lk.height - 0.5)), 0, k.height - 1);
-        const float z = truth.depth(tx, ty);
+        const float z = z_true(tx, ty);
         if (z > 0.0f) rel.push_back(std::abs(d(x, y) - z) / z);
       }
     last_valid = valid;
   });
-  EXPECT_EQ(metric, poses.size() - 1) << "every pair scaled by odometry";
-  ASSERT_GT(last_valid, 500u) << "obstacle pixels on the last frame's 160x120 depth grid";
+  EXPECT_GE(keyframes, 8u);
+  EXPECT_LE(keyframes, 10u);
+  ASSERT_GT(last_valid, 500u) << "obstacle pixels on the last keyframe's 160x120 depth grid";
   ASSERT_FALSE(rel.empty());
   std::nth_element(rel.begin(), rel.begin() + rel.size() / 2, rel.end());
   const double median = rel[rel.size() / 2];

@@ -82,6 +82,12 @@ struct DaemonConfig {
     std::string robust = "huber";    // huber | tukey | none
     int irls_iterations = 3;
     bool fusion = true;
+    // Flow-grid pathway: the flow and depth of a pair are measured between keyframes, a new one once the
+    // camera has moved keyframe_m or turned keyframe_deg since the last, or keyframe_s has passed
+    // (nav/flow_grid.hpp). 0 for all three: every frame.
+    double keyframe_m = 0.15;
+    double keyframe_deg = 2.0;
+    double keyframe_s = 1.0;
   } ego;
   struct Representation {
     double cell_m = 0.05;
@@ -137,7 +143,12 @@ struct DaemonConfig {
     double flow_search_speed_mps = 0.2;
     double flow_min_confidence = 0.16;
     int flow_gate_frames = 6;
-    double flow_search_s = 60.0;
+    double flow_search_s = 40.0;
+    double flow_search_turn_degps = 0.0;
+    double flow_bridge_stop_m = 3.0;
+    double flow_fusion_gain = 0.2;
+    double flow_gate_m = 0.25;
+    double flow_gate_deg = 8.0;
     double no_progress_s = 30.0;
     double progress_m = 0.05;
     double timeout_s = 300.0;

@@ -43,7 +43,7 @@ struct MatchResult {
   double overlap = 0.0;      // share of the representation both views saw
   int correspondences = 0;   // lines matched (line pathway)
   double residual = 0.0;     // representation residual after alignment
-  FrameStamp stamp;          // the frame that was matched (set by CpuStage): goal_in_robot holds at its t_ns
+  FrameStamp stamp;          // the frame goal_in_robot holds at (its t_ns): the matcher may set it, else CpuStage does
 };
 
 class Matcher {

@@ -28,7 +28,9 @@
 // waits for a match (re-acquire); with no goal estimate at all it looks around: turns in place at
 // search_turn, back and forth within search_range of the heading it started from (0: it waits).
 // Stop rule: reached when the estimate is within stop_position and stop_heading on stop_frames
-// consecutive frames that had a confident match, or (residual_stop > 0) when the matcher's residual
+// consecutive frames that had a confident match (with bridge_stop_m > 0 also frames bridged by at most
+// that much odometry since the last accepted match, which may also turn the robot in place at the goal
+// after the confidence gate has stopped it), or (residual_stop > 0) when the matcher's residual
 // was at most residual_stop times the goal's own re-capture residual on stop_frames consecutive frames.
 // Failure limits: the distance to the goal has not improved by progress_m within no_progress_s, or
 // timeout_s has passed since the first frame. Once reached or failed the command is zero forever.
@@ -72,6 +74,10 @@ struct ControllerParams {
   double search_turn_radps = deg2rad(10.0);
   double search_range_rad = deg2rad(20.0);
   double search_speed_mps = 0.0;  // forward speed while searching (the flow-grid pathway's flow_search_speed)
+  // The stop rule counts frames without a confident match too while the odometry path since the last
+  // accepted match is at most this (0: off). The flow-grid pathway's flow_bridge_stop_m: a camera
+  // turning in place to the goal's heading measures no depth, so no match comes while it aligns.
+  double bridge_stop_m = 0.0;
   double no_progress_s = 30.0;
   double search_s = 30.0;  // give up after this long without a goal estimate
   double progress_m = 0.05;

@@ -13,8 +13,17 @@
 // capture times from the robot's odometry handed to GpuStage::process (SIP poses, interpolated, and
 // extrapolated past the newest SIP with its velocities); "bases" (or no odometry yet) takes it from the
 // translational bases: learned ones (ego.bases) or the ground-plane prior through the camera mount.
-// The depth belongs to the previous frame (one frame of latency, ego/depth.hpp); a frame whose motion
-// is too weak (standing still, turning in place) keeps the fused depth, propagated by the motion.
+// Keyframes (config ego.keyframe_m, keyframe_deg, keyframe_s): the flow, egomotion and depth run only
+// on frames where the camera has moved keyframe_m (0.15 m) or turned keyframe_deg (5 degrees) since the
+// last keyframe, or keyframe_s (1 s) has passed, or the robot has come to rest away from the depth's
+// pose; the frames between hand out the last keyframe pair's depth again. A longer baseline measures
+// depth farther: the error of inverse depth from one pair falls as the baseline grows, while fusing
+// many short pairs gains only as their square root (their flow errors are alike), and a flow five
+// times longer is as easy for TV-L1 with its pyramid. Without odometry every frame is a keyframe.
+// The depth of a pair belongs to its first frame, the keyframe before (ego/depth.hpp):
+// GpuOutput::depth_stamp says which frame, and the grid matcher takes the goal's pose at that time. A
+// pair whose motion is too weak (standing still, turning in place) keeps the fused depth, propagated by
+// the motion.
 //
 // Contract: a daemon::GpuExtension, used by the GPU thread only. record() records the flow into the
 // frame's command buffer; collect() (after the fence) runs the egomotion and depth stage, which submits
@@ -45,7 +54,8 @@ class FlowGridExtension final : public daemon::GpuExtension {
 
   // For pictures and tests: the last pair's state (empty before the second frame).
   struct Last {
-    bool pair = false;            // the last frame made a pair with the one before
+    bool keyframe = false;        // the last frame was a keyframe (the flow ran)
+    bool pair = false;            // ... and made a pair with the keyframe before
     bool depth_updated = false;   // its motion was used to measure depth
     bool metric_from_odometry = false;
     double distance_m = 0.0;      // camera displacement used (odometry), 0 without
@@ -57,6 +67,10 @@ class FlowGridExtension final : public daemon::GpuExtension {
   ImageF inverse_depth() const;  // fused inverse depth, 1/m, 0 = unknown, on the depth grid
 
  private:
+  static constexpr double kRestM = 0.002;   // a frame this close to the one before, and turned less than
+  static constexpr double kRestDeg = 0.1;   // this, is at rest
+  bool is_keyframe(const daemon::GpuFrame& frame);
+  void hand_out(daemon::GpuOutput& out) const;
   struct State;
   daemon::DaemonConfig config_;
   vision::TvL1Params flow_params_;

@@ -9,7 +9,8 @@
 //   GPU      daemon::GpuStage with the pathway's GPU extensions, the line pixels (FlfExtension) and, with
 //            `flow`, TV-L1 on level 0 (a pathway without optic flow; the flow is only pictured): the
 //            GPU time of every cmd.mark() (timestamps), the host's CPU time ("upload", "record", the
-//            extensions' own parts, "collect")
+//            extensions' own parts, "collect"); every frame is a flow-grid keyframe (ego.keyframe_*
+//            off): the cost of a frame that runs the flow, egomotion and depth, the worst case
 //   CPU      "lines" (FLF grouping: the line representation, built beside the grid pathways' own as the
 //            paper's parallel pathways; the line pathway's matcher groups them itself and reports it),
 //            then daemon::CpuStage: the matcher's own parts ("grid"), "matcher", "controller"
