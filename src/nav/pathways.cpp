@@ -12,6 +12,7 @@
 #include "mrnav/core/error.hpp"
 #include "mrnav/gpu/buffer.hpp"
 #include "mrnav/gpu/commands.hpp"
+#include "mrnav/gpu/context.hpp"
 #include "mrnav/gpu/kernel.hpp"
 #include "mrnav/nav/flow_grid.hpp"
 #include "mrnav/nav/line_pathway.hpp"
@@ -353,6 +354,53 @@ Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutpu
       else (name == "depth-grid" ? g.depth_grid : g.flow_grid)->residual = r;
     }
   }
+  return g;
+}
+
+Goal record_goal(const daemon::DaemonConfig& config, const Clock& clock, int frames) {
+  if (frames < 2) throw InputError(fmt::format("record goal: {} frames: expected at least 2", frames));
+  gpu::ContextOptions o;
+  o.device_name = config.gpu.device;
+  if (config.gpu.validation) o.validation = true;
+  gpu::Context ctx(o);
+  const std::unique_ptr<daemon::FrameSource> source = daemon::open_source(config.source, clock);
+  spdlog::info("record goal: source {}", source->describe());
+  daemon::GpuStage stage(ctx, config.pipeline.shape, config.camera.intrinsics, all_gpu_extensions(config));
+  daemon::Frame f;
+  std::vector<daemon::GpuOutput> out(2);
+  ImageU8 view;
+  constexpr int kTimeoutMs = 2000, kMaxTimeouts = 5;
+  int got = 0, timeouts = 0;
+  while (got < frames) {
+    const daemon::CaptureResult c = source->capture(f, kTimeoutMs);
+    if (c.status == daemon::CaptureStatus::Timeout || c.status == daemon::CaptureStatus::NoDevice) {
+      if (++timeouts >= kMaxTimeouts)
+        throw Error(fmt::format("record goal: {}: no frame within {} s{}{}", source->describe(),
+                                kTimeoutMs * kMaxTimeouts / 1000, c.message.empty() ? "" : ": ", c.message));
+      continue;
+    }
+    if (c.status == daemon::CaptureStatus::Error) {
+      spdlog::warn("record goal: {}", c.message);
+      continue;
+    }
+    if (c.status == daemon::CaptureStatus::End) break;
+    timeouts = 0;
+    std::swap(out[0], out[1]);
+    if (auto r = stage.process(f, out[1], nullptr); !r) throw Error(fmt::format("record goal: {}", r.error()));
+    ++got;
+    if (got == frames - 1 && (f.format == vision::PixelFormat::Grey || f.format == vision::PixelFormat::Yuyv)) {
+      // The goal image: the grey (or the luma of YUYV) at the source's size.
+      const int step = f.format == vision::PixelFormat::Grey ? 1 : 2;
+      view = ImageU8(f.width, f.height);
+      for (int y = 0; y < f.height; ++y)
+        for (int x = 0; x < f.width; ++x) view(x, y) = f.pixels[size_t(y) * size_t(f.row_bytes) + size_t(x * step)];
+    }
+  }
+  if (got < 2)
+    throw Error(fmt::format("record goal: {}: {} frame{} before the end of the source, expected at least 2",
+                            source->describe(), got, got == 1 ? "" : "s"));
+  Goal g = goal_from_frames(config, out[0], &out[1]);
+  g.view = std::move(view);
   return g;
 }
 

@@ -224,6 +224,32 @@ TEST(Mrnavd, ConfigErrorsAreOneLineAndExitTwo) {
   EXPECT_NE(missing.output().find("nope.json: no such file"), std::string::npos) << missing.output();
 }
 
+// --record-goal: the goal of every pathway the source's frames allow, from the camera alone (no robot),
+// written beside FILE; a source that is not there is a usage error, and nothing is written.
+TEST(Mrnavd, RecordsAGoalFromTheSourceAndExits) {
+  const auto grove = test::data_file("flow/middlebury-grove3/frame10.png");
+  if (!grove) GTEST_SKIP() << "shared data not found (MRNAV_DATA)";
+  const fs::path scratch = test::scratch_dir();
+  const fs::path goal = scratch / "goal" / "goal.json";
+  Child d({kMrnavd, "--config", kShippedConfig, "--source", "dir:" + grove->parent_path().string(), "--record-goal",
+           goal.string()},
+          scratch / "record.log");
+  ASSERT_EQ(d.wait_exit(60000), 0) << d.output();
+  EXPECT_NE(d.output().find("mrnavd: goal recorded in " + goal.string() + ": "), std::string::npos) << d.output();
+  EXPECT_NE(d.output().find("lines"), std::string::npos) << "the FLF lines of the view: " << d.output();
+  EXPECT_TRUE(fs::exists(goal));
+  EXPECT_TRUE(fs::exists(scratch / "goal" / "goal.lines.json"));
+  EXPECT_TRUE(fs::exists(scratch / "goal" / "goal.view.png"));
+
+  const fs::path nowhere = scratch / "nowhere" / "goal.json";
+  Child bad({kMrnavd, "--config", kShippedConfig, "--source", "dir:" + (scratch / "no-such-dir").string(),
+             "--record-goal", nowhere.string()},
+            scratch / "bad.log");
+  EXPECT_EQ(bad.wait_exit(30000), 2);
+  EXPECT_NE(bad.output().find("no-such-dir"), std::string::npos) << bad.output();
+  EXPECT_FALSE(fs::exists(nowhere.parent_path()));
+}
+
 TEST(Mrnavd, NoRobotOnThePortFailsWithTheReason) {
   // A pty nobody answers on: the handshake gives up after its attempts and says so.
   robot::Pty pty = robot::open_pty();

@@ -22,7 +22,7 @@ int main(int argc, char** argv) {
   std::string config_path = MRNAVD_DEFAULT_CONFIG;
   std::string check_path;
   daemon::Overrides o;
-  std::string serial, source, goal, level;
+  std::string serial, source, goal, level, record_goal;
   int baud = 0;
   app.add_option("--config", config_path, "Configuration file")->capture_default_str();
   app.add_option("--check-config", check_path, "Validate FILE (with the overrides given) and exit: 0 valid, 2 not");
@@ -30,6 +30,9 @@ int main(int argc, char** argv) {
   app.add_option("--baud", baud, "Serial baud: 9600, 19200, 38400, 57600 or 115200; overrides robot.baud");
   app.add_option("--source", source, "v4l2:/dev/videoN, kinect:N, dir:PATH or sim:SCENARIO; overrides source.uri");
   app.add_option("--goal", goal, "Goal file; overrides goal.file (without a goal the robot stands still)");
+  app.add_option("--record-goal", record_goal,
+                 "Record the goal of every pathway at the robot's pose from the source (the robot is not moved) "
+                 "into FILE (goal.json and files beside it), and exit");
   app.add_option("--log-level", level, "trace, debug, info, warn, error or off; overrides log.level");
   app.set_version_flag("--version", MRNAV_VERSION_STRING);
   try {
@@ -59,8 +62,14 @@ int main(int argc, char** argv) {
     auto config = daemon::load_config(config_path);
     daemon::apply_overrides(config, o);
     log::set_level(config.log.level);
-    nav::register_pathways();  // --goal FILE drives with pipeline.pathway's matcher and controller
     MonotonicClock clock;
+    if (!record_goal.empty()) {
+      const nav::Goal g = nav::record_goal(config, clock);
+      nav::save_goal(record_goal, g);
+      std::printf("mrnavd: goal recorded in %s: %s\n", record_goal.c_str(), g.pathways().c_str());
+      return kExitOk;
+    }
+    nav::register_pathways();  // --goal FILE drives with pipeline.pathway's matcher and controller
     daemon::Daemon d(std::move(config), clock);
     return d.run();
   } catch (const Error& e) {

@@ -98,6 +98,14 @@ std::vector<std::unique_ptr<daemon::GpuExtension>> all_gpu_extensions(const daem
 Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutput& first,
                       const daemon::GpuOutput* second);
 
+// mrnavd --record-goal: the goal of every pathway at the robot's pose, from the configured source
+// (config.source; the robot is neither connected nor moved): `frames` frames through the GPU stage with
+// every pathway's extensions, the next to last is the goal, the last its residual (goal_from_frames).
+// A standing camera gives no optic-flow depth, so no flow-grid goal (warned); `mrnav sim run
+// --record-goal` drives up to the goal and records one. Throws InputError (bad source spec, path) or
+// Error (the source gave fewer than two frames: what and where; nothing the frames show).
+Goal record_goal(const daemon::DaemonConfig& config, const Clock& clock, int frames = 5);
+
 // daemon::register_pathway for every pathway name: mrnavd's --goal FILE uses pipeline.pathway's.
 void register_pathways();
 
