@@ -201,6 +201,9 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   ctl.flow_fusion_gain = k.number("flow_fusion_gain", ctl.flow_fusion_gain, {0.01, 1});
   ctl.flow_gate_m = k.number("flow_gate_m", ctl.flow_gate_m, {0.01, 20});
   ctl.flow_gate_deg = k.number("flow_gate_deg", ctl.flow_gate_deg, {0.1, 180});
+  ctl.obstacle_stop_m = k.number("obstacle_stop_m", ctl.obstacle_stop_m, {0, 5});
+  ctl.obstacle_half_width_m = k.number("obstacle_half_width_m", ctl.obstacle_half_width_m, {0.05, 2});
+  ctl.obstacle_wait_s = k.number("obstacle_wait_s", ctl.obstacle_wait_s, {0.1, 3600});
   ctl.no_progress_s = k.number("no_progress_s", ctl.no_progress_s, {1, 86400});
   ctl.progress_m = k.number("progress_m", ctl.progress_m, {0, 10});
   ctl.timeout_s = k.number("timeout_s", ctl.timeout_s, {1, 86400});

@@ -45,6 +45,20 @@ std::vector<Eigen::Vector2d> OccupancyGrid::occupied_points() const {
 int OccupancyGrid::occupied_count() const { return int(std::count(occupied.pixels().begin(), occupied.pixels().end(), 1)); }
 int OccupancyGrid::seen_count() const { return int(std::count(seen.pixels().begin(), seen.pixels().end(), 1)); }
 
+double OccupancyGrid::clear_ahead(double half_width, int min_cells) const {
+  // Column by column from the robot outwards, counting the corridor's occupied cells.
+  int found = 0;
+  for (int ix = std::max(0, geo.ix_of(0.0)); ix < geo.nx; ++ix) {
+    const double near = geo.x0 + ix * geo.cell;
+    for (int iy = 0; iy < geo.ny; ++iy) {
+      const Eigen::Vector2d c = geo.centre(ix, iy);
+      if (c.x() <= 0.0 || std::abs(c.y()) > half_width || !occupied(ix, iy)) continue;
+      if (++found >= std::max(1, min_cells)) return std::max(0.0, near);
+    }
+  }
+  return std::numeric_limits<double>::infinity();
+}
+
 GridBuilder::GridBuilder(const Intrinsics& k, const CameraMount& mount, const GridParams& params)
     : k_(k), mount_(mount), params_(params) {
   params_.validate();

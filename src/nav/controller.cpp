@@ -32,6 +32,8 @@ ControllerParams controller_params(const daemon::DaemonConfig& config) {
   p.weak_speed_factor = c.weak_speed_factor;
   p.search_turn_radps = deg2rad(c.search_turn_degps);
   p.search_range_rad = deg2rad(c.search_range_deg);
+  p.obstacle_stop_m = c.obstacle_stop_m;
+  p.obstacle_wait_s = c.obstacle_wait_s;
   p.no_progress_s = c.no_progress_s;
   p.search_s = c.no_progress_s;
   p.progress_m = c.progress_m;
@@ -155,6 +157,7 @@ const char* to_string(Outcome o) {
     case Outcome::Reached: return "reached";
     case Outcome::NoProgress: return "no progress";
     case Outcome::TimedOut: return "timed out";
+    case Outcome::Blocked: return "blocked";
   }
   return "?";
 }
@@ -213,6 +216,43 @@ void GoToPoseController::command_for(const Pose2& g, double speed_factor, double
 
 daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match, const robot::RobotState& robot,
                                                 int64_t now_ns) {
+  tracker_->observe(robot);
+  const double clear = clear_ahead_now(match, now_ns);
+  daemon::MotorCommand c = drive(match, now_ns);
+  status_.clear_ahead_m = clear;
+  if (status_.outcome != Outcome::Running || params_.obstacle_stop_m <= 0.0) return c;
+  if (c.v_mps > 0.0 && clear < params_.obstacle_stop_m) {
+    // Hold the forward motion back (turning stays allowed); give up once it has been held long enough.
+    c.v_mps = 0.0;
+    ++status_.blocked_frames;
+    if (blocked_since_ns_ == 0) {
+      blocked_since_ns_ = now_ns;
+      spdlog::warn("controller: obstacle {:.2f} m ahead: forward motion stopped", clear);
+    } else if (ns_to_s(now_ns - blocked_since_ns_) >= params_.obstacle_wait_s) {
+      finish(Outcome::Blocked, fmt::format("blocked by an obstacle {:.2f} m ahead for {:.0f} s", clear,
+                                           params_.obstacle_wait_s));
+      c = daemon::MotorCommand{};
+      c.issued_ns = now_ns;
+    }
+  } else {
+    blocked_since_ns_ = 0;
+  }
+  return c;
+}
+
+double GoToPoseController::clear_ahead_now(const daemon::MatchResult& match, int64_t now_ns) {
+  if (match.clear_ahead_m >= 0.0) {
+    clear_m_ = match.clear_ahead_m;
+    clear_pose_ = tracker_->odometry_at(match.stamp.t_ns > 0 ? match.stamp.t_ns : now_ns);
+  }
+  const auto odom = tracker_->latest_odometry();
+  if (!clear_pose_ || !odom) return std::numeric_limits<double>::infinity();
+  const Pose2 d = clear_pose_->inverse() * *odom;  // the motion since that grid, in its robot frame
+  if (std::abs(d.theta) > kObstacleTurnRad) return std::numeric_limits<double>::infinity();
+  return clear_m_ - d.x;
+}
+
+daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match, int64_t now_ns) {
   daemon::MotorCommand c;
   c.issued_ns = now_ns;
   if (status_.outcome != Outcome::Running) {
@@ -224,7 +264,6 @@ daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match
     best_rho_ns_ = now_ns;
   }
   ++status_.frames;
-  tracker_->observe(robot);
 
   const bool confident = match.valid && match.confidence >= params_.min_confidence;
   status_.last_confidence = match.valid ? match.confidence : 0.0;

@@ -147,6 +147,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
   GridPathwayMatcher(std::string name, DepthInput input, const daemon::DaemonConfig& c,
                      const match::OccupancyGrid& goal, std::shared_ptr<GoalTracker> tracker)
       : name_(std::move(name)), input_(input), gate_m_(c.controller.gate_m), gate_rad_(deg2rad(c.controller.gate_deg)),
+        obstacle_half_width_m_(c.controller.obstacle_half_width_m),
         camera_(c.camera.intrinsics), mount_(c.camera.mount), params_(input == DepthInput::Flow ? flow_grid_params(c) : grid_params(c)),
         acquire_(goal, acquire_params(c, input)), track_(goal, grid_match_params(c, true)),
         tracker_(std::move(tracker)), goal_(goal) {
@@ -170,9 +171,13 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     auto grid = builder_->from_depth(depth);
     parts().end("grid", t_grid);
     if (!grid) return {};
-    last_.emplace(std::move(*grid), daemon::MatchResult{});
+    // The free path ahead goes with every grid, matched or not: the controller's obstacle stop.
+    daemon::MatchResult r;
+    r.stamp = stamp;
+    r.clear_ahead_m = grid->clear_ahead(obstacle_half_width_m_, kObstacleCells);
+    last_.emplace(std::move(*grid), r);
     const match::OccupancyGrid* current = &last_->first;
-    if (current->occupied_count() == 0) return {};
+    if (current->occupied_count() == 0) return r;
     // The global optimum over the acquisition window, every frame; with a tracked goal also the optimum
     // near its prediction. The tracked one is reported unless the global one lies elsewhere and is
     // clearly the better match: then it is reported, as a vote against the estimate (GoalTracker), so
@@ -189,7 +194,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
       m = std::move(near);
     } else {
       auto global = acquire_.match(*current);
-      if (!global) return {};
+      if (!global) return r;
       m = std::move(*global);
       if (near) {
         const Pose2 d = near->goal_in_current.inverse() * m->goal_in_current;
@@ -197,13 +202,11 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
         if (!elsewhere || m->score <= near->score + kGlobalMargin || m->confidence < near->confidence) m = std::move(near);
       }
     }
-    daemon::MatchResult r;
     r.valid = true;
     r.goal_in_robot = m->goal_in_current;
     r.confidence = m->confidence;
     r.overlap = m->overlap;
     r.residual = 1.0 - m->score;
-    r.stamp = stamp;
     last_->second = r;
     return r;
   }
@@ -237,10 +240,12 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
   }
 
   static constexpr double kGlobalMargin = 0.02;  // normalised score by which the global optimum must win
+  static constexpr int kObstacleCells = 3;        // occupied cells that make an obstacle (not one stray cell)
 
   std::string name_;
   DepthInput input_;
   double gate_m_, gate_rad_;
+  double obstacle_half_width_m_;
   Intrinsics camera_;
   CameraMount mount_;
   match::GridParams params_;

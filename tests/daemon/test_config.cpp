@@ -37,7 +37,8 @@ TEST(DaemonConfig, ShippedDefaultLoadsAndMatchesTheBuiltInDefaults) {
   EXPECT_DOUBLE_EQ(c.camera.intrinsics.cx, d.camera.intrinsics.cx);
   EXPECT_DOUBLE_EQ(c.robot.max_speed_mps, d.robot.max_speed_mps);
   EXPECT_DOUBLE_EQ(c.controller.stop_position_m, d.controller.stop_position_m);
-  EXPECT_EQ(c.flow.preset, "video");
+  EXPECT_EQ(c.flow.preset, "fast");
+  EXPECT_EQ(c.flow.preset, d.flow.preset);
   EXPECT_FALSE(c.flow.warps.has_value());
   EXPECT_TRUE(c.goal.file.empty());
 }

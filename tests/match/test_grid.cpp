@@ -81,6 +81,32 @@ TEST(Grid, WallAheadGivesHitsVisibilityAndUnknown) {
   EXPECT_NEAR(hits, 2 * 2.0 * std::tan(half_fov) / p.cell, 4);
 }
 
+// The free path ahead: the wall 2 m ahead of the robot (its near cell edge), nothing when the corridor
+// is open, and one stray cell is not an obstacle.
+TEST(Grid, ClearAheadFindsTheWallInTheRobotsCorridor) {
+  synth::World world;
+  world.boxes.push_back({2.1, -5, 2.3, 5, 0, 2.5});
+  const Intrinsics k = test_camera();
+  const CameraMount mount{.height = 0.4, .forward = 0.1, .tilt = 0.0};
+  GridParams p;
+  OccupancyGrid g = grid_from_depth(synth::render_depth(world, {}, mount, k), k, mount, p);
+  EXPECT_NEAR(g.clear_ahead(0.3, 3), 2.1, p.cell);
+
+  // A box 1 m ahead but 0.6 m to the left: outside a 0.3 m corridor, inside a 0.8 m one.
+  OccupancyGrid side(p.geometry());
+  for (int i = 0; i < 4; ++i) side.occupied(side.geo.ix_of(1.0), side.geo.iy_of(0.6 + 0.05 * i)) = 1;
+  EXPECT_TRUE(std::isinf(side.clear_ahead(0.3, 3)));
+  EXPECT_NEAR(side.clear_ahead(0.8, 3), 1.0, p.cell);
+
+  // One cell 0.5 m ahead under the wall's three: ignored with min_cells 3, the obstacle with 1.
+  g.occupied(g.geo.ix_of(0.5), g.geo.iy_of(0.0)) = 1;
+  EXPECT_NEAR(g.clear_ahead(0.3, 3), 2.1, p.cell);
+  EXPECT_NEAR(g.clear_ahead(0.3, 1), 0.5, p.cell);
+  // Behind the robot does not count.
+  OccupancyGrid empty(p.geometry());
+  EXPECT_TRUE(std::isinf(empty.clear_ahead(0.3, 1)));
+}
+
 // The per-column buffer gives the same obstacles as the full depth image (within a cell).
 TEST(Grid, ColumnBufferAgreesWithDepthImage) {
   const synth::World world = synth::example_room(11, 6.0, 5.0);

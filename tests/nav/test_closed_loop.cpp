@@ -52,19 +52,12 @@ TEST_F(ClosedLoop, LinesReachTheGoalFromAnOffsetStart) {
   expect_reached(run("lines", 320, 240, &start));
 }
 
-// The optic-flow pathway does not reach the goal yet (it ends 0.14 m beside it, the estimate's error;
-// README, "Closed-loop navigation"). What it does is held here: it acquires the goal on the way
-// (keyframe flow depth matched from about 3 m out), drives there without a collision, and its controller
-// stops with the estimate at the goal, within 0.25 m and 5 degrees of the truth.
-TEST_F(ClosedLoop, FlowGridAcquiresTheGoalAndEndsNearIt) {
+// The optic-flow pathway: keyframe flow depth (the fast preset) matched from about 3 m out, then the
+// go-to-pose law on the fused estimate. It needs 320x240 (at 160x120 it ended 0.107 m from the goal).
+TEST_F(ClosedLoop, FlowGridReachesTheGoalFromTheNominalStart) {
   const MissionResult r = run("flow-grid", 320, 240);
+  expect_reached(r);
   EXPECT_GE(r.confident_frames, 6) << r.stopped;
-  EXPECT_EQ(r.collisions, 0u);
-  EXPECT_NE(r.stopped.find("the controller believed: estimate within"), std::string::npos)
-      << "the controller's own stop rule ended the run: " << r.stopped;
-  EXPECT_LE(r.position_error_m, 0.25) << r.stopped;
-  EXPECT_LE(r.heading_error_deg, 5.0) << r.stopped;
-  EXPECT_GT(r.sim_time_s, 10.0);
 }
 
 }  // namespace

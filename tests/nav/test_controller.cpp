@@ -27,9 +27,11 @@ class Rig {
   }
   // One frame at time t (captured then): a match of the goal at `goal` with `confidence`, or none.
   daemon::MotorCommand step(int64_t t, std::optional<Pose2> goal = std::nullopt, double confidence = 1.0,
-                            double residual = 0.0) {
+                            double residual = 0.0, double clear_ahead_m = -1.0) {
     if (state_.sips == 0) odometry(Pose2{}, t);
     daemon::MatchResult m;
+    m.clear_ahead_m = clear_ahead_m;
+    m.stamp.t_ns = t;
     if (goal) {
       m.valid = true;
       m.goal_in_robot = *goal;
@@ -307,6 +309,52 @@ TEST(GoToPose, LooksAroundBackAndForthWithoutAnEstimate) {
   EXPECT_LT(hi, deg2rad(22.0));
   EXPECT_GT(lo, deg2rad(-22.0));
   EXPECT_GT(hi, deg2rad(19.0));
+}
+
+// The obstacle stop: a goal 3 m ahead, an obstacle 1.0 m ahead in the grid. The robot drives until
+// the odometry since that grid leaves less than obstacle_stop_m, then only turns, and gives up after
+// obstacle_wait_s. An open corridor (+inf) or no grid (negative) lets it drive.
+TEST(GoToPose, ObstacleAheadStopsForwardMotionThenTheRun) {
+  ControllerParams p = immediate();
+  p.obstacle_stop_m = 0.5;
+  p.obstacle_wait_s = 2.0;
+  Rig r(p);
+  EXPECT_GT(r.step(kS, Pose2{3.0, 0.0, 0.0}, 1.0, 0.0, std::numeric_limits<double>::infinity()).v_mps, 0.0);
+  EXPECT_GT(r.step(2 * kS, Pose2{3.0, 0.0, 0.0}, 1.0, 0.0, 1.0).v_mps, 0.0) << "1.0 m is clear enough";
+  // 0.4 m driven since that grid (no new one): 0.6 m left, still clear; 0.6 m driven: blocked.
+  r.odometry(Pose2{0.4, 0.0, 0.0}, 3 * kS);
+  EXPECT_GT(r.step(3 * kS).v_mps, 0.0);
+  r.odometry(Pose2{0.6, 0.0, 0.0}, 4 * kS);
+  EXPECT_EQ(r.step(4 * kS).v_mps, 0.0);
+  EXPECT_EQ(r.status().outcome, Outcome::Running);
+  EXPECT_NEAR(r.status().clear_ahead_m, 0.4, 1e-9);
+  // The goal a little to the left while blocked: no forward motion, but the robot still turns.
+  const auto turn = r.step(5 * kS, Pose2{2.4, 0.3, 0.0}, 1.0, 0.0, 0.4);
+  EXPECT_EQ(turn.v_mps, 0.0);
+  EXPECT_GT(turn.w_radps, 0.0);
+  EXPECT_EQ(r.status().outcome, Outcome::Running);
+  r.step(6 * kS, Pose2{2.4, 0.0, 0.0}, 1.0, 0.0, 0.4);
+  EXPECT_EQ(r.status().outcome, Outcome::Blocked);
+  EXPECT_NE(r.status().reason.find("obstacle 0.40 m ahead"), std::string::npos) << r.status().reason;
+  EXPECT_GE(r.status().blocked_frames, 3);
+  const auto after = r.step(7 * kS, Pose2{2.4, 0.0, 0.0}, 1.0, 0.0, 5.0);
+  EXPECT_EQ(after.v_mps, 0.0);
+  EXPECT_EQ(after.w_radps, 0.0);
+
+  // Off: the same readings do not hold it back.
+  ControllerParams off = immediate();
+  off.obstacle_stop_m = 0.0;
+  Rig o(off);
+  EXPECT_GT(o.step(kS, Pose2{3.0, 0.0, 0.0}, 1.0, 0.0, 0.1).v_mps, 0.0);
+}
+
+// A grid seen before a turn of more than 20 degrees says nothing about the path ahead now.
+TEST(GoToPose, ObstacleReadingBeforeATurnIsVoid) {
+  Rig r(immediate());
+  r.step(kS, std::nullopt, 1.0, 0.0, 0.3);
+  r.odometry(Pose2{0.0, 0.0, deg2rad(30.0)}, 2 * kS);
+  EXPECT_GT(r.step(2 * kS, Pose2{3.0, 0.0, 0.0}).v_mps, 0.0);
+  EXPECT_TRUE(std::isinf(r.status().clear_ahead_m));
 }
 
 TEST(GoalTracker, OdometryInterpolatesBetweenSips) {

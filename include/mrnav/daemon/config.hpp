@@ -72,7 +72,7 @@ struct DaemonConfig {
 
   // Parameters of the later stages (issues 3, 9, 5, 7). Optional values are "use the preset's".
   struct Flow {
-    std::string preset = "video";  // quality | fast | video
+    std::string preset = "fast";  // quality | fast | video (flow-grid runs on keyframe pairs: mrnavd.toml)
     std::optional<double> zoom, lambda, tau, theta, epsilon;
     std::optional<int> scales, warps, iterations, median;
   } flow;
@@ -149,6 +149,9 @@ struct DaemonConfig {
     double flow_fusion_gain = 0.2;
     double flow_gate_m = 0.25;
     double flow_gate_deg = 8.0;
+    double obstacle_stop_m = 0.5;
+    double obstacle_half_width_m = 0.3;
+    double obstacle_wait_s = 5.0;
     double no_progress_s = 30.0;
     double progress_m = 0.05;
     double timeout_s = 300.0;

@@ -58,6 +58,10 @@ struct OccupancyGrid {
   std::vector<Eigen::Vector2d> occupied_points() const;
   int occupied_count() const;
   int seen_count() const;
+  // The robot's free path straight ahead: the near edge (robot-frame x, metres) of the min_cells-th
+  // nearest occupied cell ahead of the robot (x > 0) whose centre lies within half_width of its axis
+  // (|y| <= half_width); +inf when fewer are there. min_cells > 1 ignores a stray cell of noisy depth.
+  double clear_ahead(double half_width, int min_cells) const;
 };
 
 // Builds grids from one camera's depth. Inputs:

@@ -32,6 +32,9 @@
 // that much odometry since the last accepted match, which may also turn the robot in place at the goal
 // after the confidence gate has stopped it), or (residual_stop > 0) when the matcher's residual
 // was at most residual_stop times the goal's own re-capture residual on stop_frames consecutive frames.
+// Obstacle stop (grid pathways): no forward motion while the current grid's free path straight ahead
+// (MatchResult::clear_ahead_m, less the odometry driven since) is shorter than obstacle_stop_m; turning
+// stays allowed; blocked for obstacle_wait_s ends the run (Outcome::Blocked).
 // Failure limits: the distance to the goal has not improved by progress_m within no_progress_s, or
 // timeout_s has passed since the first frame. Once reached or failed the command is zero forever.
 //
@@ -78,6 +81,11 @@ struct ControllerParams {
   // accepted match is at most this (0: off). The flow-grid pathway's flow_bridge_stop_m: a camera
   // turning in place to the goal's heading measures no depth, so no match comes while it aligns.
   double bridge_stop_m = 0.0;
+  // Obstacle stop (grid pathways, MatchResult::clear_ahead_m): no forward motion while the free path
+  // ahead, less the odometry driven since that grid, is below obstacle_stop_m (0: off); blocked for
+  // obstacle_wait_s ends the run. A reading taken more than kObstacleTurnRad ago in heading is void.
+  double obstacle_stop_m = 0.5;
+  double obstacle_wait_s = 5.0;
   double no_progress_s = 30.0;
   double search_s = 30.0;  // give up after this long without a goal estimate
   double progress_m = 0.05;
@@ -140,7 +148,7 @@ class GoalTracker {
 };
 
 // Why the controller stopped, for logs and the simulation's report.
-enum class Outcome { Running, Reached, NoProgress, TimedOut };
+enum class Outcome { Running, Reached, NoProgress, TimedOut, Blocked };
 const char* to_string(Outcome o);
 
 struct ControllerStatus {
@@ -155,6 +163,8 @@ struct ControllerStatus {
   int weak_frames = 0;         // updates driven on odometry alone
   double last_confidence = 0.0;
   double last_residual = 0.0;
+  double clear_ahead_m = std::numeric_limits<double>::infinity();  // the obstacle stop's free path, last update
+  int blocked_frames = 0;      // updates whose forward motion the obstacle stop held back
 };
 
 class GoToPoseController final : public daemon::Controller {
@@ -171,6 +181,11 @@ class GoToPoseController final : public daemon::Controller {
 
  private:
   void finish(Outcome o, std::string reason);
+  // The command before the obstacle stop.
+  daemon::MotorCommand drive(const daemon::MatchResult& match, int64_t now_ns);
+  // The free path ahead now: the last grid's reading less the odometry driven since (+inf: none).
+  double clear_ahead_now(const daemon::MatchResult& match, int64_t now_ns);
+  static constexpr double kObstacleTurnRad = 20.0 * kPi / 180.0;
   // The polar law with its wrapper for a goal at `g` in the robot frame.
   void command_for(const Pose2& g, double speed_factor, double& v, double& w);
   static constexpr double kBackUpM = 0.3;  // closer than this a goal behind is reached backwards
@@ -189,6 +204,9 @@ class GoToPoseController final : public daemon::Controller {
   bool searching_ = false;
   double search_origin_ = 0.0;
   double search_dir_ = 1.0;
+  double clear_m_ = std::numeric_limits<double>::infinity();  // the last grid's free path ahead
+  std::optional<Pose2> clear_pose_;                            // odometry where that grid was seen
+  int64_t blocked_since_ns_ = 0;                               // 0: not blocked
 };
 
 }  // namespace mrnav::nav
