@@ -30,7 +30,7 @@ void add_mission_options(CLI::App& cmd, MissionArgs& a) {
   cmd.add_option("--scenario", a.scenario, "Scenario file (config/scenarios/*.toml)")->required();
   cmd.add_option("--pathway", a.pathway,
                  "flow-grid (optic-flow depth -> grid), depth-grid (Kinect-style depth -> grid) or lines (FLF -> "
-                 "SME/PMHT); depth-grid until the optic-flow stages are built")
+                 "SME/PMHT); the demo runs flow-grid")
       ->capture_default_str();
   cmd.add_option("--config", a.config, "mrnavd configuration (controller, matcher, representation, robot limits); "
                                        "default: the built-in defaults, as config/mrnavd.toml documents them");
