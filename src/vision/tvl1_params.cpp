@@ -38,11 +38,12 @@ TvL1Params TvL1Params::preset(std::string_view name) {
     return p;
   }
   if (name == "video") {
-    // A stream: three scales, one warp each (12 steps at the finest, 20 below), the coarsest started
-    // from the previous frame's flow, a fixed schedule so that every frame costs the same.
+    // A stream: three scales, one warp each of 12 steps, the coarsest started from the previous
+    // frame's flow, a fixed schedule so that every frame costs the same. (20 steps below the finest
+    // scale cost 10% of the frame at 160x120 for 2% of the error with the warm start.)
     p.scales = 3;
     p.warps = {1};
-    p.iterations = {12, 20};
+    p.iterations = {12, 12};
     p.check_every = 0;
     p.normalize = false;
     p.warm_start = true;
