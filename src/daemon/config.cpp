@@ -197,6 +197,9 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   ctl.flow_gate_frames = int_key(k, "flow_gate_frames", ctl.flow_gate_frames, {1, 1000});
   ctl.flow_search_s = k.number("flow_search_s", ctl.flow_search_s, {1, 86400});
   ctl.flow_search_turn_degps = k.number("flow_search_turn_degps", ctl.flow_search_turn_degps, {0, 90});
+  ctl.flow_search_steer_confidence =
+      k.number("flow_search_steer_confidence", ctl.flow_search_steer_confidence, {0, 1});
+  ctl.flow_search_steer_degps = k.number("flow_search_steer_degps", ctl.flow_search_steer_degps, {0, 90});
   ctl.flow_bridge_stop_m = k.number("flow_bridge_stop_m", ctl.flow_bridge_stop_m, {0, 10});
   ctl.flow_fusion_gain = k.number("flow_fusion_gain", ctl.flow_fusion_gain, {0.01, 1});
   ctl.flow_gate_m = k.number("flow_gate_m", ctl.flow_gate_m, {0.01, 20});

@@ -240,6 +240,22 @@ daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match
   return c;
 }
 
+std::optional<Eigen::Vector2d> GoToPoseController::weak_goal(int64_t now_ns) const {
+  const auto odom = tracker_->latest_odometry();
+  if (!odom) return std::nullopt;
+  std::array<double, kWeakMatches> xs{}, ys{};
+  size_t n = 0;
+  for (size_t i = 0; i < std::min(weak_count_, kWeakMatches); ++i) {
+    if (ns_to_s(now_ns - weak_[i].t_ns) > kWeakMatchS) continue;
+    xs[n] = weak_[i].goal.x(), ys[n] = weak_[i].goal.y();
+    ++n;
+  }
+  if (n < 3) return std::nullopt;
+  std::nth_element(xs.begin(), xs.begin() + n / 2, xs.begin() + n);
+  std::nth_element(ys.begin(), ys.begin() + n / 2, ys.begin() + n);
+  return (odom->inverse() * Pose2{xs[n / 2], ys[n / 2], 0.0}).translation();
+}
+
 double GoToPoseController::clear_ahead_now(const daemon::MatchResult& match, int64_t now_ns) {
   if (match.clear_ahead_m >= 0.0) {
     clear_m_ = match.clear_ahead_m;
@@ -269,6 +285,11 @@ daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match,
   status_.last_confidence = match.valid ? match.confidence : 0.0;
   status_.last_residual = match.valid ? match.residual : 0.0;
   bool fixed = false;
+  if (!confident && !tracker_->has_goal() && params_.search_steer_confidence > 0.0 && match.valid &&
+      match.confidence >= params_.search_steer_confidence) {
+    const int64_t t = match.stamp.t_ns > 0 ? match.stamp.t_ns : now_ns;
+    if (const auto o = tracker_->odometry_at(t)) weak_[weak_count_++ % kWeakMatches] = {(*o * match.goal_in_robot).translation(), t};
+  }
   if (confident) {
     ++status_.confident_frames;
     const int64_t t = match.stamp.t_ns > 0 ? match.stamp.t_ns : now_ns;
@@ -310,6 +331,11 @@ daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match,
       else if (off < -params_.search_range_rad) search_dir_ = 1.0;
       c.w_radps = search_dir_ * params_.search_turn_radps;
       c.v_mps = params_.search_speed_mps;
+      if (const auto p = weak_goal(now_ns); p && p->x() > 0.5) {
+        // Towards where the weak matches put the goal (not beyond the search's turn rate).
+        c.w_radps = std::clamp(params_.k_alpha * std::atan2(p->y(), p->x()), -params_.search_steer_radps,
+                               params_.search_steer_radps);
+      }
     }
     return c;
   }

@@ -357,6 +357,40 @@ TEST(GoToPose, ObstacleReadingBeforeATurnIsVoid) {
   EXPECT_TRUE(std::isinf(r.status().clear_ahead_m));
 }
 
+// Weak matches steer the search (the flow-grid pathway's creep) without starting an estimate: three of
+// them put the goal ahead on the left, so the creep turns left, at most search_steer; weaker ones and
+// old ones do not count.
+TEST(GoToPose, WeakMatchesSteerTheSearch) {
+  ControllerParams p;
+  p.min_confidence = 0.3;
+  p.search_speed_mps = 0.2;
+  p.search_turn_radps = 0.0;
+  p.search_steer_confidence = 0.1;
+  p.search_steer_radps = deg2rad(5.0);
+  Rig r(p);
+  const Pose2 left{4.0, 2.0, 0.0};
+  EXPECT_EQ(r.step(kS, left, 0.05).w_radps, 0.0) << "below search_steer_confidence";
+  EXPECT_EQ(r.step(2 * kS, left, 0.2).w_radps, 0.0) << "one weak match is not enough";
+  r.odometry(Pose2{0.1, 0.0, 0.0}, 3 * kS);
+  EXPECT_EQ(r.step(3 * kS, Pose2{3.9, 2.0, 0.0}, 0.2).w_radps, 0.0) << "two";
+  r.odometry(Pose2{0.2, 0.0, 0.0}, 4 * kS);
+  const auto c = r.step(4 * kS, Pose2{3.8, 2.0, 0.0}, 0.2);
+  EXPECT_NEAR(c.w_radps, deg2rad(5.0), 1e-12) << "three agree: towards the goal, at the steering limit";
+  EXPECT_NEAR(c.v_mps, 0.2, 1e-12);
+  EXPECT_FALSE(r.tracker().has_goal()) << "weak matches start no estimate";
+  // Ten seconds on, the weak matches are too old to steer by.
+  r.odometry(Pose2{0.3, 0.0, 0.0}, 15 * kS);
+  EXPECT_EQ(r.step(15 * kS).w_radps, 0.0);
+
+  // Off (search_steer_confidence 0): the same matches leave the creep straight.
+  p.search_steer_confidence = 0.0;
+  Rig off(p);
+  for (int i = 1; i <= 4; ++i) {
+    off.odometry(Pose2{0.1 * i, 0.0, 0.0}, i * kS);
+    EXPECT_EQ(off.step(i * kS, Pose2{4.0 - 0.1 * i, 2.0, 0.0}, 0.2).w_radps, 0.0);
+  }
+}
+
 TEST(GoalTracker, OdometryInterpolatesBetweenSips) {
   GoalTracker t;
   EXPECT_FALSE(t.odometry_at(0).has_value());

@@ -77,6 +77,12 @@ struct ControllerParams {
   double search_turn_radps = deg2rad(10.0);
   double search_range_rad = deg2rad(20.0);
   double search_speed_mps = 0.0;  // forward speed while searching (the flow-grid pathway's flow_search_speed)
+  // While searching, matches from this confidence (below min_confidence; 0: off) steer the search:
+  // the median of the last kWeakMatches of them (odometry frame, at most kWeakMatchS old, at least 3)
+  // is where the robot turns towards, at most search_steer_radps. The flow-grid pathway's
+  // flow_search_steer_confidence: its far matches are too weak to start an estimate but point the way.
+  double search_steer_confidence = 0.0;
+  double search_steer_radps = deg2rad(5.0);
   // The stop rule counts frames without a confident match too while the odometry path since the last
   // accepted match is at most this (0: off). The flow-grid pathway's flow_bridge_stop_m: a camera
   // turning in place to the goal's heading measures no depth, so no match comes while it aligns.
@@ -204,6 +210,17 @@ class GoToPoseController final : public daemon::Controller {
   bool searching_ = false;
   double search_origin_ = 0.0;
   double search_dir_ = 1.0;
+  // Weak matches while searching (search_steer_confidence): the goal's position in the odometry frame.
+  static constexpr size_t kWeakMatches = 7;
+  static constexpr double kWeakMatchS = 10.0;
+  struct WeakMatch {
+    Eigen::Vector2d goal;
+    int64_t t_ns = 0;
+  };
+  std::array<WeakMatch, kWeakMatches> weak_{};
+  size_t weak_count_ = 0;
+  // The direction the weak matches point to (robot frame, now), if enough recent ones agree.
+  std::optional<Eigen::Vector2d> weak_goal(int64_t now_ns) const;
   double clear_m_ = std::numeric_limits<double>::infinity();  // the last grid's free path ahead
   std::optional<Pose2> clear_pose_;                            // odometry where that grid was seen
   int64_t blocked_since_ns_ = 0;                               // 0: not blocked
