@@ -288,7 +288,8 @@ daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match,
   if (!confident && !tracker_->has_goal() && params_.search_steer_confidence > 0.0 && match.valid &&
       match.confidence >= params_.search_steer_confidence) {
     const int64_t t = match.stamp.t_ns > 0 ? match.stamp.t_ns : now_ns;
-    if (const auto o = tracker_->odometry_at(t)) weak_[weak_count_++ % kWeakMatches] = {(*o * match.goal_in_robot).translation(), t};
+    if (const auto o = tracker_->odometry_at(t))
+      weak_[weak_count_++ % kWeakMatches] = {(*o * match.goal_in_robot).translation(), t};
   }
   if (confident) {
     ++status_.confident_frames;
@@ -332,7 +333,7 @@ daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match,
       c.w_radps = search_dir_ * params_.search_turn_radps;
       c.v_mps = params_.search_speed_mps;
       if (const auto p = weak_goal(now_ns); p && p->x() > 0.5) {
-        // Towards where the weak matches put the goal (not beyond the search's turn rate).
+        // Towards where the weak matches put the goal, at most search_steer.
         c.w_radps = std::clamp(params_.k_alpha * std::atan2(p->y(), p->x()), -params_.search_steer_radps,
                                params_.search_steer_radps);
       }
