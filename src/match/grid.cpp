@@ -48,9 +48,10 @@ int OccupancyGrid::seen_count() const { return int(std::count(seen.pixels().begi
 double OccupancyGrid::clear_ahead(double half_width, int min_cells) const {
   // Column by column from the robot outwards, counting the corridor's occupied cells.
   int found = 0;
+  const int iy0 = std::max(0, geo.iy_of(-half_width)), iy1 = std::min(geo.ny - 1, geo.iy_of(half_width));
   for (int ix = std::max(0, geo.ix_of(0.0)); ix < geo.nx; ++ix) {
     const double near = geo.x0 + ix * geo.cell;
-    for (int iy = 0; iy < geo.ny; ++iy) {
+    for (int iy = iy0; iy <= iy1; ++iy) {
       const Eigen::Vector2d c = geo.centre(ix, iy);
       if (c.x() <= 0.0 || std::abs(c.y()) > half_width || !occupied(ix, iy)) continue;
       if (++found >= std::max(1, min_cells)) return std::max(0.0, near);

@@ -52,8 +52,9 @@ TEST_F(ClosedLoop, LinesReachTheGoalFromAnOffsetStart) {
   expect_reached(run("lines", 320, 240, &start));
 }
 
-// The optic-flow pathway: keyframe flow depth (the fast preset) matched from about 3 m out, then the
-// go-to-pose law on the fused estimate. It needs 320x240 (at 160x120 it ended 0.107 m from the goal).
+// The optic-flow pathway: keyframe flow depth (the fast preset), the search steered by weak matches,
+// the goal acquired about 1.5 m out, then the go-to-pose law on the fused estimate. At 320x240 (at
+// 160x120 it also reached the goal, but 0.084 m from it, close to the 0.1 m limit).
 TEST_F(ClosedLoop, FlowGridReachesTheGoalFromTheNominalStart) {
   const MissionResult r = run("flow-grid", 320, 240);
   expect_reached(r);
