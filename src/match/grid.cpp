@@ -60,6 +60,18 @@ double OccupancyGrid::clear_ahead(double half_width, int min_cells) const {
   return std::numeric_limits<double>::infinity();
 }
 
+int OccupancyGrid::freer_side(double range) const {
+  long left = 0, right = 0;
+  const int ix1 = std::min(geo.nx - 1, geo.ix_of(range));
+  for (int ix = std::max(0, geo.ix_of(0.0)); ix <= ix1; ++ix)
+    for (int iy = 0; iy < geo.ny; ++iy) {
+      const Eigen::Vector2d c = geo.centre(ix, iy);
+      if (c.x() <= 0.0 || c.x() > range || c.y() == 0.0 || !seen(ix, iy)) continue;
+      (c.y() > 0.0 ? left : right) += occupied(ix, iy) ? -1 : 1;
+    }
+  return left > right ? 1 : right > left ? -1 : 0;
+}
+
 GridBuilder::GridBuilder(const Intrinsics& k, const CameraMount& mount, const GridParams& params)
     : k_(k), mount_(mount), params_(params) {
   params_.validate();

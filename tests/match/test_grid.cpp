@@ -107,6 +107,27 @@ TEST(Grid, ClearAheadFindsTheWallInTheRobotsCorridor) {
   EXPECT_TRUE(std::isinf(empty.clear_ahead(0.3, 1)));
 }
 
+// The freer side ahead: seen-free cells less occupied ones, left (y > 0) against right, within range.
+TEST(Grid, FreerSideCountsSeenFreeLessOccupied) {
+  GridParams p;
+  OccupancyGrid g(p.geometry());
+  EXPECT_EQ(g.freer_side(2.0), 0) << "nothing seen: neither";
+  auto mark = [&](double x, double y, bool occ) {
+    const int ix = g.geo.ix_of(x), iy = g.geo.iy_of(y);
+    g.seen(ix, iy) = 1;
+    g.occupied(ix, iy) = occ ? 1 : 0;
+  };
+  // Both sides seen free over the same cells; then a wall on the right: the left is freer.
+  for (int i = 0; i < 10; ++i) mark(0.5 + 0.1 * i, 0.5, false), mark(0.5 + 0.1 * i, -0.5, false);
+  EXPECT_EQ(g.freer_side(2.0), 0);
+  for (int i = 0; i < 4; ++i) mark(1.0, -0.3 - 0.05 * i, true);
+  EXPECT_EQ(g.freer_side(2.0), 1);
+  // More free floor on the right outweighs its wall; beyond the range it does not count.
+  for (int i = 0; i < 12; ++i) mark(1.2, -1.0 - 0.05 * i, false);
+  EXPECT_EQ(g.freer_side(2.0), -1);
+  EXPECT_EQ(g.freer_side(0.9), 0) << "within 0.9 m both sides hold the same free cells";
+}
+
 // The per-column buffer gives the same obstacles as the full depth image (within a cell).
 TEST(Grid, ColumnBufferAgreesWithDepthImage) {
   const synth::World world = synth::example_room(11, 6.0, 5.0);

@@ -48,6 +48,8 @@ struct MatchResult {
   // from the robot at `stamp`, +inf: nothing in the corridor), set whether or not the goal matched;
   // negative: not measured this frame (no grid).
   double clear_ahead_m = -1.0;
+  // ... and the freer side ahead (OccupancyGrid::freer_side: +1 left, -1 right, 0 neither or not measured).
+  int freer_side = 0;
 };
 
 class Matcher {

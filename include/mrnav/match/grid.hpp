@@ -62,6 +62,9 @@ struct OccupancyGrid {
   // nearest occupied cell ahead of the robot (x > 0) whose centre lies within half_width of its axis
   // (|y| <= half_width); +inf when fewer are there. min_cells > 1 ignores a stray cell of noisy depth.
   double clear_ahead(double half_width, int min_cells) const;
+  // Which side ahead is freer, for turning away from an obstacle: +1 left, -1 right, 0 neither. Each
+  // side's score is its seen-free cells less its occupied cells ahead of the robot (0 < x <= range).
+  int freer_side(double range) const;
 };
 
 // Builds grids from one camera's depth. Inputs:
