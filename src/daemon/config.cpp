@@ -116,7 +116,7 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   c.flow.scales = opt_int(f, "scales", {1, 10});
   c.flow.warps = opt_int(f, "warps", {1, 20});
   c.flow.iterations = opt_int(f, "iterations", {1, 1000});
-  c.flow.lambda = opt_number(f, "lambda", {0.001, 10});
+  c.flow.lambda = f.number("lambda", c.flow.lambda, {0.001, 10});
   c.flow.tau = opt_number(f, "tau", {0.01, 0.25});
   c.flow.theta = opt_number(f, "theta", {0.01, 1});
   c.flow.epsilon = opt_number(f, "epsilon", {0, 1});
@@ -179,6 +179,7 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   ctl.min_turn_rate_degps = k.number("min_turn_rate_degps", ctl.min_turn_rate_degps, {0, 30});
   ctl.turn_in_place_deg = k.number("turn_in_place_deg", ctl.turn_in_place_deg, {0, 180});
   ctl.arrive_m = k.number("arrive_m", ctl.arrive_m, {0, 2});
+  ctl.approach_m = k.number("approach_m", ctl.approach_m, {0, 10});
   ctl.stop_position_m = k.number("stop_position_m", ctl.stop_position_m, {0.005, 2});
   ctl.stop_heading_deg = k.number("stop_heading_deg", ctl.stop_heading_deg, {0.1, 90});
   ctl.stop_frames = int_key(k, "stop_frames", ctl.stop_frames, {1, 1000});
@@ -201,12 +202,14 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
       k.number("flow_search_steer_confidence", ctl.flow_search_steer_confidence, {0, 1});
   ctl.flow_search_steer_degps = k.number("flow_search_steer_degps", ctl.flow_search_steer_degps, {0, 90});
   ctl.flow_bridge_stop_m = k.number("flow_bridge_stop_m", ctl.flow_bridge_stop_m, {0, 10});
+  ctl.flow_approach_m = k.number("flow_approach_m", ctl.flow_approach_m, {0, 10});
   ctl.flow_fusion_gain = k.number("flow_fusion_gain", ctl.flow_fusion_gain, {0.01, 1});
   ctl.flow_gate_m = k.number("flow_gate_m", ctl.flow_gate_m, {0.01, 20});
   ctl.flow_gate_deg = k.number("flow_gate_deg", ctl.flow_gate_deg, {0.1, 180});
   ctl.obstacle_stop_m = k.number("obstacle_stop_m", ctl.obstacle_stop_m, {0, 5});
   ctl.obstacle_half_width_m = k.number("obstacle_half_width_m", ctl.obstacle_half_width_m, {0.05, 2});
   ctl.obstacle_wait_s = k.number("obstacle_wait_s", ctl.obstacle_wait_s, {0.1, 3600});
+  ctl.obstacle_turn_degps = k.number("obstacle_turn_degps", ctl.obstacle_turn_degps, {0, 90});
   ctl.no_progress_s = k.number("no_progress_s", ctl.no_progress_s, {1, 86400});
   ctl.progress_m = k.number("progress_m", ctl.progress_m, {0, 10});
   ctl.timeout_s = k.number("timeout_s", ctl.timeout_s, {1, 86400});

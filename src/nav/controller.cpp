@@ -18,6 +18,7 @@ ControllerParams controller_params(const daemon::DaemonConfig& config) {
   p.min_turn_rate_radps = deg2rad(c.min_turn_rate_degps);
   p.turn_in_place_rad = deg2rad(c.turn_in_place_deg);
   p.arrive_m = c.arrive_m;
+  p.approach_m = c.approach_m;
   p.stop_position_m = c.stop_position_m;
   p.stop_heading_rad = deg2rad(c.stop_heading_deg);
   p.stop_frames = c.stop_frames;
@@ -34,6 +35,7 @@ ControllerParams controller_params(const daemon::DaemonConfig& config) {
   p.search_range_rad = deg2rad(c.search_range_deg);
   p.obstacle_stop_m = c.obstacle_stop_m;
   p.obstacle_wait_s = c.obstacle_wait_s;
+  p.obstacle_turn_radps = deg2rad(c.obstacle_turn_degps);
   p.no_progress_s = c.no_progress_s;
   p.search_s = c.no_progress_s;
   p.progress_m = c.progress_m;
@@ -198,9 +200,22 @@ void GoToPoseController::command_for(const Pose2& g, double speed_factor, double
       direction = -1.0;
       alpha = wrap_angle(alpha + kPi);
     }
+    // Approach line: from more than half approach_m behind the goal, pure pursuit of the goal's axis
+    // (the point approach_m ahead of the robot's foot on it, curvature 2 y / d^2 to it), so that the
+    // last metres run along the goal's heading, as the goal's own view was recorded; closer, the polar law.
+    const Pose2 r = g.inverse();  // the robot in the goal's frame
+    const bool on_line = p.approach_m > 0.0 && direction > 0.0 && r.x < -0.5 * p.approach_m;
+    Eigen::Vector2d aim = g.translation();
+    if (on_line) {
+      aim = (g * Pose2{r.x + p.approach_m, 0.0, 0.0}).translation();
+      alpha = std::atan2(aim.y(), aim.x());
+    }
     if (rho >= kBackUpM && std::abs(alpha) > p.turn_in_place_rad) {
       v = 0.0;
       w = min_turn(p.k_alpha * alpha);
+    } else if (on_line) {
+      v = std::max(p.k_rho * rho, p.min_speed_mps) * std::cos(alpha);
+      w = v * 2.0 * aim.y() / std::max(aim.squaredNorm(), 1e-6);
     } else {
       const double beta = wrap_angle(dpsi - alpha);
       v = direction * std::max(p.k_rho * rho, p.min_speed_mps) * std::cos(alpha);
@@ -225,10 +240,16 @@ daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match
     // Hold the forward motion back (turning stays allowed); give up once it has been held long enough.
     c.v_mps = 0.0;
     ++status_.blocked_frames;
+    const bool turn = !status_.has_goal && params_.obstacle_turn_radps > 0.0;
     if (blocked_since_ns_ == 0) {
       blocked_since_ns_ = now_ns;
-      spdlog::warn("controller: obstacle {:.2f} m ahead: forward motion stopped", clear);
-    } else if (ns_to_s(now_ns - blocked_since_ns_) >= params_.obstacle_wait_s) {
+      avoid_dir_ = turn ? (clear_side_ < 0 ? -1.0 : 1.0) : 0.0;
+      spdlog::warn("controller: obstacle {:.2f} m ahead: forward motion stopped{}", clear,
+                   avoid_dir_ > 0 ? ", searching on to the left" : avoid_dir_ < 0 ? ", searching on to the right" : "");
+    }
+    const bool avoiding = turn && avoid_dir_ != 0.0;  // the search turns away: no giving up (search_s still ends it)
+    if (avoiding) c.w_radps = avoid_dir_ * params_.obstacle_turn_radps;
+    if (!avoiding && ns_to_s(now_ns - blocked_since_ns_) >= params_.obstacle_wait_s) {
       finish(Outcome::Blocked, fmt::format("blocked by an obstacle {:.2f} m ahead for {:.0f} s", clear,
                                            params_.obstacle_wait_s));
       c = daemon::MotorCommand{};
@@ -259,6 +280,7 @@ std::optional<Eigen::Vector2d> GoToPoseController::weak_goal(int64_t now_ns) con
 double GoToPoseController::clear_ahead_now(const daemon::MatchResult& match, int64_t now_ns) {
   if (match.clear_ahead_m >= 0.0) {
     clear_m_ = match.clear_ahead_m;
+    clear_side_ = match.freer_side;
     clear_pose_ = tracker_->odometry_at(match.stamp.t_ns > 0 ? match.stamp.t_ns : now_ns);
   }
   const auto odom = tracker_->latest_odometry();

@@ -26,7 +26,7 @@ vision::TvL1Params flow_params(const daemon::DaemonConfig& config) {
   const auto& f = config.flow;
   vision::TvL1Params p = vision::TvL1Params::preset(f.preset);
   if (f.zoom) p.zoom = *f.zoom;
-  if (f.lambda) p.lambda = *f.lambda;
+  p.lambda = f.lambda;
   if (f.tau) p.tau = *f.tau;
   if (f.theta) p.theta = *f.theta;
   if (f.epsilon) p.epsilon = *f.epsilon;

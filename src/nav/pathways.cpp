@@ -175,6 +175,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     daemon::MatchResult r;
     r.stamp = stamp;
     r.clear_ahead_m = grid->clear_ahead(obstacle_half_width_m_, kObstacleCells);
+    r.freer_side = grid->freer_side(kFreerSideM);
     last_.emplace(std::move(*grid), r);
     const match::OccupancyGrid* current = &last_->first;
     if (current->occupied_count() == 0) return r;
@@ -240,6 +241,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
   }
 
   static constexpr double kGlobalMargin = 0.02;  // normalised score by which the global optimum must win
+  static constexpr double kFreerSideM = 2.0;     // how far ahead the sides are compared (obstacle turn)
   static constexpr int kObstacleCells = 3;        // occupied cells that make an obstacle (not one stray cell)
 
   std::string name_;
@@ -286,6 +288,7 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
       cp.search_steer_confidence = config.controller.flow_search_steer_confidence;
       cp.search_steer_radps = deg2rad(config.controller.flow_search_steer_degps);
       cp.bridge_stop_m = config.controller.flow_bridge_stop_m;
+      cp.approach_m = config.controller.flow_approach_m;
       cp.fusion_gain = config.controller.flow_fusion_gain;
       cp.gate_m = config.controller.flow_gate_m;
       cp.gate_rad = deg2rad(config.controller.flow_gate_deg);

@@ -27,10 +27,11 @@ class Rig {
   }
   // One frame at time t (captured then): a match of the goal at `goal` with `confidence`, or none.
   daemon::MotorCommand step(int64_t t, std::optional<Pose2> goal = std::nullopt, double confidence = 1.0,
-                            double residual = 0.0, double clear_ahead_m = -1.0) {
+                            double residual = 0.0, double clear_ahead_m = -1.0, int freer_side = 0) {
     if (state_.sips == 0) odometry(Pose2{}, t);
     daemon::MatchResult m;
     m.clear_ahead_m = clear_ahead_m;
+    m.freer_side = freer_side;
     m.stamp.t_ns = t;
     if (goal) {
       m.valid = true;
@@ -355,6 +356,66 @@ TEST(GoToPose, ObstacleReadingBeforeATurnIsVoid) {
   r.odometry(Pose2{0.0, 0.0, deg2rad(30.0)}, 2 * kS);
   EXPECT_GT(r.step(2 * kS, Pose2{3.0, 0.0, 0.0}).v_mps, 0.0);
   EXPECT_TRUE(std::isinf(r.status().clear_ahead_m));
+}
+
+// Searching (no goal estimate) into an obstacle: the creep stops and the robot turns in place towards
+// the grid's freer side instead of giving up; once turned past the reading (20 degrees) it creeps on.
+// With an estimate the obstacle stop is as above (tested there).
+TEST(GoToPose, ObstacleWhileSearchingTurnsToTheFreerSide) {
+  ControllerParams p;
+  p.search_speed_mps = 0.2;
+  p.search_turn_radps = 0.0;
+  p.obstacle_stop_m = 0.5;
+  p.obstacle_wait_s = 2.0;
+  p.obstacle_turn_radps = deg2rad(10.0);
+  Rig r(p);
+  EXPECT_NEAR(r.step(kS, std::nullopt, 1.0, 0.0, 3.0, 1).v_mps, 0.2, 1e-12) << "clear: it creeps";
+  const auto c = r.step(2 * kS, std::nullopt, 1.0, 0.0, 0.3, -1);
+  EXPECT_EQ(c.v_mps, 0.0);
+  EXPECT_NEAR(c.w_radps, -deg2rad(10.0), 1e-12) << "the right is freer";
+  // Past obstacle_wait_s still turning, not blocked (odometry still at the reading's heading).
+  for (int i = 3; i <= 6; ++i) EXPECT_NEAR(r.step(i * kS).w_radps, -deg2rad(10.0), 1e-12);
+  EXPECT_EQ(r.status().outcome, Outcome::Running);
+  r.odometry(Pose2{0.0, 0.0, deg2rad(-25.0)}, 7 * kS);
+  EXPECT_NEAR(r.step(7 * kS).v_mps, 0.2, 1e-12) << "turned away: the reading is void, the creep goes on";
+  // Neither side freer: left. Off (obstacle_turn 0): it waits, then the run ends blocked.
+  Rig l(p);
+  EXPECT_NEAR(l.step(kS, std::nullopt, 1.0, 0.0, 0.3, 0).w_radps, deg2rad(10.0), 1e-12);
+  p.obstacle_turn_radps = 0.0;
+  Rig off(p);
+  EXPECT_EQ(off.step(kS, std::nullopt, 1.0, 0.0, 0.3, 1).w_radps, 0.0);
+  off.step(4 * kS);
+  EXPECT_EQ(off.status().outcome, Outcome::Blocked);
+}
+
+// The approach line: a goal 4 m ahead and 0.8 m to the left, facing +x, matched exactly every frame by
+// a robot that moves as commanded. With approach_m the robot joins the goal's axis well before the goal
+// and runs its last half metre along the goal's heading; it reaches the goal either way.
+TEST(GoToPose, ApproachLineJoinsTheGoalsAxisBeforeTheGoal) {
+  auto run = [](double approach_m, double& lateral, double& heading_deg) {
+    ControllerParams p = immediate();
+    p.approach_m = approach_m;
+    Rig r(p);
+    const Pose2 goal{4.0, 0.8, 0.0};
+    Pose2 pose;
+    lateral = heading_deg = -1.0;
+    for (int i = 1; i <= 900 && r.status().outcome == Outcome::Running; ++i) {
+      const int64_t t = i * kS / 10;
+      r.odometry(pose, t);
+      const auto c = r.step(t, pose.inverse() * goal);
+      if (lateral < 0.0 && pose.x >= goal.x - 0.5)
+        lateral = std::abs(pose.y - goal.y), heading_deg = std::abs(rad2deg(pose.theta));
+      pose = pose * Pose2{c.v_mps * 0.1, 0.0, c.w_radps * 0.1};
+    }
+    return r.status().outcome;
+  };
+  double lateral = 0, heading = 0;
+  EXPECT_EQ(run(0.6, lateral, heading), Outcome::Reached);
+  EXPECT_LT(lateral, 0.03) << "0.5 m before the goal, on its axis";
+  EXPECT_LT(heading, 4.0) << "... and along its heading";
+  double polar_lateral = 0, polar_heading = 0;
+  EXPECT_EQ(run(0.0, polar_lateral, polar_heading), Outcome::Reached);
+  EXPECT_GT(polar_heading, heading) << "the polar law alone comes in at an angle";
 }
 
 // Weak matches steer the search (the flow-grid pathway's creep) without starting an estimate: three of

@@ -73,7 +73,10 @@ struct DaemonConfig {
   // Parameters of the later stages (issues 3, 9, 5, 7). Optional values are "use the preset's".
   struct Flow {
     std::string preset = "fast";  // quality | fast | video (flow-grid runs on keyframe pairs: mrnavd.toml)
-    std::optional<double> zoom, lambda, tau, theta, epsilon;
+    // The data term's weight, 1.5 rather than the presets' 0.15: the flow of a keyframe pair is for
+    // depth, and ten times the weight keeps the depth edges of objects in front of walls (mrnavd.toml).
+    double lambda = 1.5;
+    std::optional<double> zoom, tau, theta, epsilon;
     std::optional<int> scales, warps, iterations, median;
   } flow;
   struct Ego {
@@ -102,7 +105,7 @@ struct DaemonConfig {
   struct Matcher {
     std::string method = "grid";  // grid | sme | pmht
     double rotation_range_deg = 45.0;
-    double flow_rotation_range_deg = 25.0;
+    double flow_rotation_range_deg = 40.0;
     double rotation_step_deg = 1.0;
     double min_confidence = 0.1;
     // Grid pathways (nav/pathways.hpp): search windows without and with a tracked goal, kernel, rival.
@@ -127,6 +130,7 @@ struct DaemonConfig {
     double min_turn_rate_degps = 2.0;
     double turn_in_place_deg = 30.0;
     double arrive_m = 0.04;
+    double approach_m = 0.0;
     double stop_position_m = 0.06;
     double stop_heading_deg = 2.5;
     int stop_frames = 3;
@@ -148,12 +152,14 @@ struct DaemonConfig {
     double flow_search_steer_confidence = 0.08;
     double flow_search_steer_degps = 5.0;
     double flow_bridge_stop_m = 3.0;
+    double flow_approach_m = 0.6;
     double flow_fusion_gain = 0.2;
     double flow_gate_m = 0.25;
     double flow_gate_deg = 8.0;
     double obstacle_stop_m = 0.5;
     double obstacle_half_width_m = 0.3;
     double obstacle_wait_s = 5.0;
+    double obstacle_turn_degps = 10.0;
     double no_progress_s = 30.0;
     double progress_m = 0.05;
     double timeout_s = 300.0;

@@ -34,7 +34,8 @@
 // was at most residual_stop times the goal's own re-capture residual on stop_frames consecutive frames.
 // Obstacle stop (grid pathways): no forward motion while the current grid's free path straight ahead
 // (MatchResult::clear_ahead_m, less the odometry driven since) is shorter than obstacle_stop_m; turning
-// stays allowed; blocked for obstacle_wait_s ends the run (Outcome::Blocked).
+// stays allowed, and while searching the robot turns in place towards the grid's freer side
+// (obstacle_turn) until the reading is void; blocked for obstacle_wait_s ends the run (Outcome::Blocked).
 // Failure limits: the distance to the goal has not improved by progress_m within no_progress_s, or
 // timeout_s has passed since the first frame. Once reached or failed the command is zero forever.
 //
@@ -62,6 +63,7 @@ struct ControllerParams {
   double min_turn_rate_radps = deg2rad(2.0);  // smallest useful turn (the robot's RVEL unit is 1 deg/s)
   double turn_in_place_rad = deg2rad(30.0);
   double arrive_m = 0.04;
+  double approach_m = 0.0;  // > 0: the approach line's look-ahead (pure pursuit of the goal's axis), m
   double stop_position_m = 0.10;
   double stop_heading_rad = deg2rad(5.0);
   int stop_frames = 3;
@@ -92,6 +94,10 @@ struct ControllerParams {
   // obstacle_wait_s ends the run. A reading taken more than kObstacleTurnRad ago in heading is void.
   double obstacle_stop_m = 0.5;
   double obstacle_wait_s = 5.0;
+  // While searching (no goal estimate) an obstacle stop also turns the robot in place at this rate
+  // towards the freer side of the grid (MatchResult::freer_side; left when even), so that the search
+  // goes on around it (0: it only waits).
+  double obstacle_turn_radps = deg2rad(10.0);
   double no_progress_s = 30.0;
   double search_s = 30.0;  // give up after this long without a goal estimate
   double progress_m = 0.05;
@@ -224,6 +230,8 @@ class GoToPoseController final : public daemon::Controller {
   double clear_m_ = std::numeric_limits<double>::infinity();  // the last grid's free path ahead
   std::optional<Pose2> clear_pose_;                            // odometry where that grid was seen
   int64_t blocked_since_ns_ = 0;                               // 0: not blocked
+  int clear_side_ = 0;                                         // the last grid's freer side
+  double avoid_dir_ = 0.0;  // the turn while blocked searching: +1 left, -1 right, 0 not turning
 };
 
 }  // namespace mrnav::nav
