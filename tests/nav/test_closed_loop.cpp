@@ -53,7 +53,7 @@ TEST_F(ClosedLoop, LinesReachTheGoalFromAnOffsetStart) {
 }
 
 // The optic-flow pathway: keyframe flow depth (the fast preset), the search steered by weak matches,
-// the goal acquired about 1.5 m out, then the go-to-pose law on the fused estimate. At 320x240 (at
+// the goal acquired about 2 m out, then the approach line and the go-to-pose law on the fused estimate. At 320x240 (at
 // 160x120 it also reached the goal, but 0.084 m from it, close to the 0.1 m limit).
 TEST_F(ClosedLoop, FlowGridReachesTheGoalFromTheNominalStart) {
   const MissionResult r = run("flow-grid", 320, 240);
