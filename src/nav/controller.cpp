@@ -205,7 +205,7 @@ void GoToPoseController::command_for(const Pose2& g, double speed_factor, double
     // last metres run along the goal's heading, as the goal's own view was recorded; closer, the polar law.
     const Pose2 r = g.inverse();  // the robot in the goal's frame
     const bool on_line = p.approach_m > 0.0 && direction > 0.0 && r.x < -0.5 * p.approach_m;
-    Eigen::Vector2d aim = g.translation();
+    Eigen::Vector2d aim;  // the pursuit point, robot frame (on the line only)
     if (on_line) {
       aim = (g * Pose2{r.x + p.approach_m, 0.0, 0.0}).translation();
       alpha = std::atan2(aim.y(), aim.x());

@@ -59,6 +59,14 @@ ControllerParams immediate() {
   return p;
 }
 
+// The flow-grid pathway's search: a straight creep at 0.2 m/s, no looking around.
+ControllerParams creep() {
+  ControllerParams p;
+  p.search_speed_mps = 0.2;
+  p.search_turn_radps = 0.0;
+  return p;
+}
+
 TEST(GoToPose, PolarLawSigns) {
   {
     Rig r(immediate());
@@ -362,9 +370,7 @@ TEST(GoToPose, ObstacleReadingBeforeATurnIsVoid) {
 // the grid's freer side instead of giving up; once turned past the reading (20 degrees) it creeps on.
 // With an estimate the obstacle stop is as above (tested there).
 TEST(GoToPose, ObstacleWhileSearchingTurnsToTheFreerSide) {
-  ControllerParams p;
-  p.search_speed_mps = 0.2;
-  p.search_turn_radps = 0.0;
+  ControllerParams p = creep();
   p.obstacle_stop_m = 0.5;
   p.obstacle_wait_s = 2.0;
   p.obstacle_turn_radps = deg2rad(10.0);
@@ -422,10 +428,8 @@ TEST(GoToPose, ApproachLineJoinsTheGoalsAxisBeforeTheGoal) {
 // them put the goal ahead on the left, so the creep turns left, at most search_steer; weaker ones and
 // old ones do not count.
 TEST(GoToPose, WeakMatchesSteerTheSearch) {
-  ControllerParams p;
+  ControllerParams p = creep();
   p.min_confidence = 0.3;
-  p.search_speed_mps = 0.2;
-  p.search_turn_radps = 0.0;
   p.search_steer_confidence = 0.1;
   p.search_steer_radps = deg2rad(5.0);
   Rig r(p);
