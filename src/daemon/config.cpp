@@ -203,6 +203,8 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   ctl.flow_search_steer_degps = k.number("flow_search_steer_degps", ctl.flow_search_steer_degps, {0, 90});
   ctl.flow_bridge_stop_m = k.number("flow_bridge_stop_m", ctl.flow_bridge_stop_m, {0, 10});
   ctl.flow_approach_m = k.number("flow_approach_m", ctl.flow_approach_m, {0, 10});
+  ctl.flow_arrive_m = k.number("flow_arrive_m", ctl.flow_arrive_m, {0, 2});
+  ctl.flow_stop_position_m = k.number("flow_stop_position_m", ctl.flow_stop_position_m, {0.005, 2});
   ctl.flow_fusion_gain = k.number("flow_fusion_gain", ctl.flow_fusion_gain, {0.01, 1});
   ctl.flow_gate_m = k.number("flow_gate_m", ctl.flow_gate_m, {0.01, 20});
   ctl.flow_gate_deg = k.number("flow_gate_deg", ctl.flow_gate_deg, {0.1, 180});

@@ -176,6 +176,7 @@ struct FlowGridExtension::State {
   bool have_key = false;
   daemon::FrameStamp key_stamp, depth_stamp;
   std::optional<Pose2> key_pose, depth_pose, previous_pose;
+  std::optional<Pose2> measured_pose;  // the camera pose where the depth was last measured (not only carried)
   ImageF depth;                     // the last keyframe pair's outputs, handed out until the next
   std::vector<float> columns;
   bool warned = false;
@@ -311,6 +312,7 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
     s.columns.clear();
     s.depth_stamp = {};
     s.depth_pose.reset();
+    s.measured_pose.reset();
     hand_out(out);
     return;
   }
@@ -321,6 +323,7 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
   if (*r) {
     const ego::PairResult& p = **r;
     last_.depth_updated = p.depth_updated;
+    if (p.depth_updated) s.measured_pose = pair_first_pose;
     // Egomotion's GPU passes: from the image gradients and/or the flow fit with its epipolar refinement.
     const double ego_gpu_ms = p.ego_gpu_ms + (p.flow ? p.flow->gpu_ms : 0.0);
     double gpu_ms = ego_gpu_ms;
@@ -350,6 +353,8 @@ void FlowGridExtension::hand_out(daemon::GpuOutput& out) const {
   out.depth_lowres_intrinsics = s.pipe.depth().intrinsics();
   out.column_depth_m = s.columns;
   out.depth_stamp = s.depth_stamp;
+  out.depth_carried_turn_rad = s.depth_pose && s.measured_pose ? std::abs(wrap_angle(s.depth_pose->theta - s.measured_pose->theta))
+                                                               : 0.0;
 }
 
 FlowField FlowGridExtension::flow() const { return s_ ? s_->field : FlowField(); }

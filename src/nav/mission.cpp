@@ -204,7 +204,8 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
 
 MissionRunner::~MissionRunner() = default;
 
-MissionResult MissionRunner::run(const Pose2& start) {
+MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir_arg) {
+  const fs::path dump_dir = dump_dir_arg.empty() ? options_.dump_dir : dump_dir_arg;
   const auto wall0 = std::chrono::steady_clock::now();
   MissionResult res;
   res.pathway = options_.pathway;
@@ -228,11 +229,11 @@ MissionResult MissionRunner::run(const Pose2& start) {
   Camera camera(*scene_, s, config_, options_.pathway == "depth-grid");
 
   std::ofstream log;
-  if (!options_.dump_dir.empty()) {
+  if (!dump_dir.empty()) {
     std::error_code ec;
-    fs::create_directories(options_.dump_dir, ec);
-    if (ec) throw Error(fmt::format("--dump {}: {}", options_.dump_dir.string(), ec.message()));
-    log.open(options_.dump_dir / "frames.csv");
+    fs::create_directories(dump_dir, ec);
+    if (ec) throw Error(fmt::format("--dump {}: {}", dump_dir.string(), ec.message()));
+    log.open(dump_dir / "frames.csv");
     log << "frame,t,true_x,true_y,true_theta_deg,odom_x,odom_y,odom_theta_deg,match_valid,confidence,residual,"
            "match_x,match_y,match_theta_deg,match_frame,estimate,est_x,est_y,est_theta_deg,v,w_deg\n";
   }
@@ -332,7 +333,7 @@ MissionResult MissionRunner::run(const Pose2& start) {
           fp.add_to(in);
           if (const auto* p = dynamic_cast<const Pictured*>(&cpu.matcher())) p->add_pictures(in);
           if (in.goal_lines && !goal_.view.empty()) in.goal_view = &goal_.view;
-          write_pictures(options_.dump_dir, res.frames, in);
+          write_pictures(dump_dir, res.frames, in);
         }
       }
       if (cs.outcome != Outcome::Running && done_at < 0) done_at = t;

@@ -150,7 +150,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
         obstacle_half_width_m_(c.controller.obstacle_half_width_m),
         camera_(c.camera.intrinsics), mount_(c.camera.mount), params_(input == DepthInput::Flow ? flow_grid_params(c) : grid_params(c)),
         acquire_(goal, acquire_params(c, input)), track_(goal, grid_match_params(c, true)),
-        tracker_(std::move(tracker)), goal_(goal) {
+        max_view_turn_rad_(deg2rad(acquire_params(c, input).max_rotation_deg)), tracker_(std::move(tracker)), goal_(goal) {
     params_.validate();
   }
   const char* name() const override { return name_.c_str(); }
@@ -179,6 +179,10 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     last_.emplace(std::move(*grid), r);
     const match::OccupancyGrid* current = &last_->first;
     if (current->occupied_count() == 0) return r;
+    // Flow depth carried along a turn (turning in place measures none) is the old view's, rotated by
+    // the egomotion: in lab-6m such grids, turning back to the goal's heading at the goal, matched 0.9 m
+    // off with confidence 0.3-0.4, consistently, and replaced a right estimate. No match from them.
+    if (flow && f.depth_carried_turn_rad > kMaxCarriedTurnRad) return r;
     // The global optimum over the acquisition window, every frame; with a tracked goal also the optimum
     // near its prediction. The tracked one is reported unless the global one lies elsewhere and is
     // clearly the better match: then it is reported, as a vote against the estimate (GoalTracker), so
@@ -192,6 +196,11 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     if (flow && near) {
       // Flow depth aliases: a far view's wrong optimum can win by the margin on several views in a row,
       // so the flow pathway keeps to the tracked optimum once it has an estimate (no global search).
+      // And a view turned further from the goal's than the acquisition's rotation range shares too
+      // little with it: in lab-6m, turned 55-65 degrees 10 cm from the goal, such matches came out 1 m
+      // off with confidence 0.4-0.6, consistently, and replaced a right estimate. No match then
+      // (the controller drives on odometry).
+      if (std::abs(near->goal_in_current.theta) > max_view_turn_rad_) return r;
       m = std::move(near);
     } else {
       auto global = acquire_.match(*current);
@@ -240,6 +249,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     }
   }
 
+  static constexpr double kMaxCarriedTurnRad = 10.0 * kPi / 180.0;  // flow depth turned this far unmeasured: no match
   static constexpr double kGlobalMargin = 0.02;  // normalised score by which the global optimum must win
   static constexpr double kFreerSideM = 2.0;     // how far ahead the sides are compared (obstacle turn)
   static constexpr int kObstacleCells = 3;        // occupied cells that make an obstacle (not one stray cell)
@@ -255,6 +265,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
   std::pair<int, int> failed_size_{0, 0};
   uint64_t last_depth_id_ = 0;  // the optic-flow depth last matched
   match::GridMatcher acquire_, track_;
+  double max_view_turn_rad_;  // flow: the largest turn between the current and the goal's view that is matched
   std::shared_ptr<GoalTracker> tracker_;
   match::OccupancyGrid goal_;  // a copy: the Goal may not outlive the matcher
   std::optional<std::pair<match::OccupancyGrid, daemon::MatchResult>> last_;  // for the pictures
@@ -289,6 +300,8 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
       cp.search_steer_radps = deg2rad(config.controller.flow_search_steer_degps);
       cp.bridge_stop_m = config.controller.flow_bridge_stop_m;
       cp.approach_m = config.controller.flow_approach_m;
+      cp.arrive_m = config.controller.flow_arrive_m;
+      cp.stop_position_m = config.controller.flow_stop_position_m;
       cp.fusion_gain = config.controller.flow_fusion_gain;
       cp.gate_m = config.controller.flow_gate_m;
       cp.gate_rad = deg2rad(config.controller.flow_gate_deg);

@@ -1,9 +1,9 @@
 // The flow-grid pathway's GPU extension (nav/flow_grid.hpp) on a rendered straight drive in lab-6m at
 // 320x240: TV-L1 -> egomotion -> fused inverse depth between keyframes, scaled by the odometry handed to
 // GpuStage::process, must give metric obstacle depth that agrees with the renderer's truth at the frame
-// the depth belongs to (GpuOutput::depth_stamp). (Its grid matches are not tested here: they are right
-// from about 3 m of the goal along the approach line and biased by about 0.1 m sideways, which is why
-// the pathway does not reach the goal yet; README, "Closed-loop navigation".)
+// the depth belongs to (GpuOutput::depth_stamp), and must say how far a turn in place has carried that
+// depth without measuring it (GpuOutput::depth_carried_turn_rad: the matcher ignores such depth). Its
+// grid matches are tested in closed loop (test_mission.cpp) and by the sweep (README).
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -110,6 +110,32 @@ TEST_F(FlowGrid, MetricObstacleDepthAgreesWithTheTruth) {
   RecordProperty("median_rel_error", std::to_string(median));
   EXPECT_LT(median, 0.08) << "median relative depth error of the obstacle pixels";
   EXPECT_LT(p90, 0.30) << "90th percentile";
+}
+
+TEST_F(FlowGrid, DepthCarriedThroughATurnInPlaceSaysHowFarItTurned) {
+  const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
+  const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 320, 240);
+  // 0.6 m straight (3 cm per frame), then 30 degrees of turn in place, 2 per frame (a keyframe each).
+  std::vector<Pose2> poses;
+  const Pose2 start = s.robot.goal * Pose2{-2.5, 0.0, 0.0};
+  for (int i = 0; i < 20; ++i) poses.push_back(start * Pose2{0.03 * i, 0.0, 0.0});
+  for (int i = 1; i <= 15; ++i) poses.push_back(poses[19] * Pose2{0.0, 0.0, deg2rad(-2.0 * i)});
+  double last_straight = -1.0, end_of_turn = -1.0;
+  drive(ctx(), s, c, poses, [&](size_t i, const FlowGridExtension& fg, const daemon::GpuOutput& out,
+                                const std::vector<ImageF>&, const Intrinsics&) {
+    if (!fg.last().keyframe || out.depth_stamp.id == 0) return;
+    if (i < 20) {
+      last_straight = out.depth_carried_turn_rad;
+    } else {
+      end_of_turn = out.depth_carried_turn_rad;
+      EXPECT_FALSE(fg.last().depth_updated) << "frame " << i << ": a turn in place measures no depth";
+    }
+  });
+  EXPECT_EQ(last_straight, 0.0) << "the straight drive measures every pair's depth";
+  // The depth belongs to the keyframe before the last (a keyframe every 2 degrees or so): most of the
+  // 30 degrees, never more.
+  EXPECT_GE(rad2deg(end_of_turn), 20.0);
+  EXPECT_LE(rad2deg(end_of_turn), 30.0 + 1e-6);
 }
 
 }  // namespace

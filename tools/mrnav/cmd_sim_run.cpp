@@ -1,8 +1,10 @@
 // mrnav sim run | sweep: the closed-loop mission in simulation (nav/mission.hpp), one start or many.
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <memory>
 #include <regex>
+#include <vector>
 
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
@@ -148,6 +150,8 @@ Register reg_run("sim", "run", "Closed-loop mission in simulation: the daemon co
 
 struct SweepArgs : MissionArgs {
   int starts = 20;
+  std::vector<int> only;  // 1-based: run only these starts (empty: all)
+  std::string dump;
   double radius = 1.0, heading = 30.0;
   uint64_t seed = 1;
 };
@@ -160,26 +164,39 @@ Runner setup_sweep(CLI::App& cmd) {
   cmd.add_option("--heading", a->heading, "Largest start heading offset, deg")->capture_default_str();
   cmd.add_option("--seed", a->seed, "Seed of the start poses")->capture_default_str();
   cmd.add_option("--plot", a->plot, "Write every path on one floor plan (PNG)");
+  cmd.add_option("--run", a->only, "Run only the K-th of the starts (1-based; K,L,... for several), exactly as the whole "
+                                   "sweep runs them")->delimiter(',');
+  cmd.add_option("--dump", a->dump, "With --run: write frames.csv and pictures of each run, as sim run --dump does, "
+                                    "to DIR/run-K");
   return [a] {
     if (a->starts < 1 || a->starts > 10000) throw InputError(fmt::format("--starts {}: expected 1 to 10000", a->starts));
     if (!(a->radius >= 0 && a->radius <= 10)) throw InputError(fmt::format("--radius {}: expected [0, 10] m", a->radius));
     if (!(a->heading >= 0 && a->heading <= 180)) throw InputError(fmt::format("--heading {}: expected [0, 180] deg", a->heading));
+    for (const int k : a->only)
+      if (k < 1 || k > a->starts) throw InputError(fmt::format("--run {}: expected 1 to --starts ({})", k, a->starts));
+    if (!a->dump.empty() && a->only.empty()) throw InputError("--dump: needs --run K (the runs whose frames to write)");
     Prepared p = prepare(*a);
-    const auto starts = nav::sweep_starts(p.scenario, a->starts, a->radius, a->heading, a->seed);
+    auto starts = nav::sweep_starts(p.scenario, a->starts, a->radius, a->heading, a->seed);
     if (int(starts.size()) < a->starts)
       throw InputError(fmt::format("--starts {}: only {} collision-free starts found within {} m", a->starts,
                                    starts.size(), a->radius));
+    std::vector<int> numbers = a->only;  // 1-based, in the order given
+    if (numbers.empty())
+      for (int k = 1; k <= a->starts; ++k) numbers.push_back(k);
     nav::MissionRunner runner(p.scenario, p.config, p.options);
     std::vector<nav::MissionResult> runs;
     nlohmann::json jruns = nlohmann::json::array();
-    for (size_t i = 0; i < starts.size(); ++i) {
-      runs.push_back(runner.run(starts[i]));
+    for (const int k : numbers) {
+      const std::filesystem::path dump = a->dump.empty() ? std::filesystem::path() : std::filesystem::path(a->dump) / fmt::format("run-{}", k);
+      runs.push_back(runner.run(starts[size_t(k - 1)], dump));
       const auto& r = runs.back();
       if (!a->json)
-        fmt::print("run {:2d} start ({:5.2f}, {:5.2f}, {:5.1f} deg): {}\n", i + 1, r.start.x, r.start.y,
+        fmt::print("run {:2d} start ({:5.2f}, {:5.2f}, {:5.1f} deg): {}\n", k, r.start.x, r.start.y,
                    rad2deg(r.start.theta), outcome_line(r));
       std::fflush(stdout);
-      jruns.push_back(result_json(r));
+      nlohmann::json jr = result_json(r);
+      jr["run"] = k;
+      jruns.push_back(std::move(jr));
     }
     std::vector<double> pos, head, time;
     int reached = 0;
@@ -211,7 +228,7 @@ Runner setup_sweep(CLI::App& cmd) {
                  time.empty() ? 0.0 : stats::median(time));
       for (size_t i = 0; i < runs.size(); ++i)
         if (!runs[i].reached)
-          fmt::print("  failed: run {} from ({:.2f}, {:.2f}, {:.1f} deg), ended at ({:.2f}, {:.2f}, {:.1f} deg): {}\n", i + 1,
+          fmt::print("  failed: run {} from ({:.2f}, {:.2f}, {:.1f} deg), ended at ({:.2f}, {:.2f}, {:.1f} deg): {}\n", numbers[i],
                      runs[i].start.x, runs[i].start.y, rad2deg(runs[i].start.theta), runs[i].final_pose.x,
                      runs[i].final_pose.y, rad2deg(runs[i].final_pose.theta), runs[i].stopped);
     }

@@ -149,10 +149,12 @@ struct DaemonConfig {
     int flow_gate_frames = 6;
     double flow_search_s = 40.0;
     double flow_search_turn_degps = 0.0;
-    double flow_search_steer_confidence = 0.08;
+    double flow_search_steer_confidence = 0.02;
     double flow_search_steer_degps = 5.0;
     double flow_bridge_stop_m = 3.0;
     double flow_approach_m = 0.6;
+    double flow_arrive_m = 0.02;
+    double flow_stop_position_m = 0.03;
     double flow_fusion_gain = 0.2;
     double flow_gate_m = 0.25;
     double flow_gate_deg = 8.0;

@@ -101,7 +101,8 @@ class MissionRunner {
   const Goal& goal() const { return goal_; }
   const daemon::DaemonConfig& config() const { return config_; }
   // One mission from `start` (world). Throws Error when the simulated robot cannot be reached over the pty.
-  MissionResult run(const Pose2& start);
+  // `dump_dir` replaces the options' dump_dir for this run (empty: the options').
+  MissionResult run(const Pose2& start, const std::filesystem::path& dump_dir = {});
 
  private:
   sim::Scenario scenario_;
