@@ -198,6 +198,7 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
   ctl.flow_gate_frames = int_key(k, "flow_gate_frames", ctl.flow_gate_frames, {1, 1000});
   ctl.flow_search_s = k.number("flow_search_s", ctl.flow_search_s, {1, 86400});
   ctl.flow_search_turn_degps = k.number("flow_search_turn_degps", ctl.flow_search_turn_degps, {0, 90});
+  ctl.flow_search_turn_after_s = k.number("flow_search_turn_after_s", ctl.flow_search_turn_after_s, {0, 3600});
   ctl.flow_search_steer_confidence =
       k.number("flow_search_steer_confidence", ctl.flow_search_steer_confidence, {0, 1});
   ctl.flow_search_steer_degps = k.number("flow_search_steer_degps", ctl.flow_search_steer_degps, {0, 90});

@@ -348,16 +348,19 @@ daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match,
         searching_ = true;
         search_origin_ = odom->theta;
         search_dir_ = 1.0;
+        steered_ns_ = now_ns;
       }
       const double off = wrap_angle(odom->theta - search_origin_);
       if (off > params_.search_range_rad) search_dir_ = -1.0;
       else if (off < -params_.search_range_rad) search_dir_ = 1.0;
-      c.w_radps = search_dir_ * params_.search_turn_radps;
+      const bool look_around = ns_to_s(now_ns - steered_ns_) >= params_.search_turn_after_s;
+      c.w_radps = look_around ? search_dir_ * params_.search_turn_radps : 0.0;
       c.v_mps = params_.search_speed_mps;
       if (const auto p = weak_goal(now_ns); p && p->x() > 0.5) {
         // Towards where the weak matches put the goal, at most search_steer.
         c.w_radps = std::clamp(params_.k_alpha * std::atan2(p->y(), p->x()), -params_.search_steer_radps,
                                params_.search_steer_radps);
+        steered_ns_ = now_ns;
       }
     }
     return c;

@@ -296,6 +296,7 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
       cp.gate_frames = config.controller.flow_gate_frames;
       cp.search_s = config.controller.flow_search_s;
       cp.search_turn_radps = deg2rad(config.controller.flow_search_turn_degps);
+      cp.search_turn_after_s = config.controller.flow_search_turn_after_s;
       cp.search_steer_confidence = config.controller.flow_search_steer_confidence;
       cp.search_steer_radps = deg2rad(config.controller.flow_search_steer_degps);
       cp.bridge_stop_m = config.controller.flow_bridge_stop_m;

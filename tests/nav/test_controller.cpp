@@ -456,6 +456,34 @@ TEST(GoToPose, WeakMatchesSteerTheSearch) {
   }
 }
 
+// The flow-grid pathway's search: straight on while its weak matches steer it (or for
+// search_turn_after_s from its start), looking around once they have not for that long.
+TEST(GoToPose, LooksAroundOnlyWhileTheWeakMatchesDoNotSteer) {
+  ControllerParams p = creep();
+  p.search_turn_radps = deg2rad(4.0);
+  p.search_turn_after_s = 8.0;
+  p.search_steer_confidence = 0.1;
+  p.search_steer_radps = deg2rad(5.0);
+  p.search_s = 100.0;
+  Rig r(p);
+  r.odometry(Pose2{}, kS);
+  EXPECT_EQ(r.step(kS).w_radps, 0.0) << "the first search_turn_after_s straight on";
+  EXPECT_EQ(r.step(8 * kS).w_radps, 0.0);
+  r.odometry(Pose2{}, 9 * kS + kS / 10);
+  EXPECT_NEAR(r.step(9 * kS + kS / 10).w_radps, deg2rad(4.0), 1e-12) << "then it looks around (left first)";
+  // Three weak matches of a goal to the right: they steer, and the look-around stops.
+  for (int i = 0; i < 3; ++i) {
+    r.odometry(Pose2{0.1 * i, 0.0, 0.0}, (10 + i) * kS);
+    r.step((10 + i) * kS, Pose2{4.0 - 0.1 * i, -2.0, 0.0}, 0.2);
+  }
+  r.odometry(Pose2{0.3, 0.0, 0.0}, 20 * kS);
+  EXPECT_NEAR(r.step(20 * kS).w_radps, -deg2rad(5.0), 1e-12) << "steered by matches at most 10 s old";
+  r.odometry(Pose2{0.4, 0.0, 0.0}, 23 * kS);
+  EXPECT_EQ(r.step(23 * kS).w_radps, 0.0) << "the matches too old: straight on, 3 s after the last steer";
+  r.odometry(Pose2{0.5, 0.0, 0.0}, 28 * kS + kS / 10);
+  EXPECT_NEAR(std::abs(r.step(28 * kS + kS / 10).w_radps), deg2rad(4.0), 1e-12) << "8 s on: looking around again";
+}
+
 TEST(GoalTracker, OdometryInterpolatesBetweenSips) {
   GoalTracker t;
   EXPECT_FALSE(t.odometry_at(0).has_value());

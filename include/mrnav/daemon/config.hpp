@@ -148,7 +148,8 @@ struct DaemonConfig {
     double flow_min_confidence = 0.16;
     int flow_gate_frames = 6;
     double flow_search_s = 40.0;
-    double flow_search_turn_degps = 0.0;
+    double flow_search_turn_degps = 4.0;
+    double flow_search_turn_after_s = 8.0;
     double flow_search_steer_confidence = 0.02;
     double flow_search_steer_degps = 5.0;
     double flow_bridge_stop_m = 3.0;

@@ -78,6 +78,10 @@ struct ControllerParams {
   double weak_speed_factor = 0.5;
   double search_turn_radps = deg2rad(10.0);
   double search_range_rad = deg2rad(20.0);
+  // The search turns (search_turn_radps) only once this long has passed without its weak matches
+  // steering it (0: from the start). The flow-grid pathway's flow_search_turn_after_s: it creeps
+  // straight while the weak matches point somewhere, and looks around when they do not.
+  double search_turn_after_s = 0.0;
   double search_speed_mps = 0.0;  // forward speed while searching (the flow-grid pathway's flow_search_speed)
   // While searching, matches from this confidence (below min_confidence; 0: off) steer the search:
   // the median of the last kWeakMatches of them (odometry frame, at most kWeakMatchS old, at least 3)
@@ -216,6 +220,7 @@ class GoToPoseController final : public daemon::Controller {
   bool searching_ = false;
   double search_origin_ = 0.0;
   double search_dir_ = 1.0;
+  int64_t steered_ns_ = 0;  // the last time the weak matches steered the search (or it began)
   // Weak matches while searching (search_steer_confidence): the goal's position in the odometry frame.
   static constexpr size_t kWeakMatches = 7;
   static constexpr double kWeakMatchS = 10.0;
