@@ -204,8 +204,7 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
 
 MissionRunner::~MissionRunner() = default;
 
-MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir_arg) {
-  const fs::path dump_dir = dump_dir_arg.empty() ? options_.dump_dir : dump_dir_arg;
+MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir) {
   const auto wall0 = std::chrono::steady_clock::now();
   MissionResult res;
   res.pathway = options_.pathway;

@@ -59,7 +59,7 @@ ControllerParams immediate() {
   return p;
 }
 
-// The flow-grid pathway's search: a straight creep at 0.2 m/s, no looking around.
+// A straight creep at 0.2 m/s, no looking around (the flow-grid pathway's search before its look-around).
 ControllerParams creep() {
   ControllerParams p;
   p.search_speed_mps = 0.2;

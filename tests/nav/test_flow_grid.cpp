@@ -3,7 +3,7 @@
 // GpuStage::process, must give metric obstacle depth that agrees with the renderer's truth at the frame
 // the depth belongs to (GpuOutput::depth_stamp), and must say how far a turn in place has carried that
 // depth without measuring it (GpuOutput::depth_carried_turn_rad: the matcher ignores such depth). Its
-// grid matches are tested in closed loop (test_mission.cpp) and by the sweep (README).
+// grid matches are tested in closed loop (test_closed_loop.cpp) and by the sweep (README).
 #include <algorithm>
 #include <cmath>
 #include <cstring>

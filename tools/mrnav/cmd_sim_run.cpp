@@ -126,10 +126,9 @@ Runner setup_run(CLI::App& cmd) {
                                     "every tenth frame, pictures (camera, depth, grid with the goal's, lines)");
   return [a] {
     Prepared p = prepare(*a);
-    p.options.dump_dir = a->dump;
     const Pose2 start = parse_pose(a->start, "--start").value_or(p.scenario.robot.start);
     nav::MissionRunner runner(p.scenario, p.config, p.options);
-    const nav::MissionResult r = runner.run(start);
+    const nav::MissionResult r = runner.run(start, a->dump);
     if (!a->plot.empty()) nav::plot_mission(a->plot, p.scenario, r);
     if (a->json) {
       nlohmann::json j = result_json(r);
@@ -176,7 +175,7 @@ Runner setup_sweep(CLI::App& cmd) {
       if (k < 1 || k > a->starts) throw InputError(fmt::format("--run {}: expected 1 to --starts ({})", k, a->starts));
     if (!a->dump.empty() && a->only.empty()) throw InputError("--dump: needs --run K (the runs whose frames to write)");
     Prepared p = prepare(*a);
-    auto starts = nav::sweep_starts(p.scenario, a->starts, a->radius, a->heading, a->seed);
+    const auto starts = nav::sweep_starts(p.scenario, a->starts, a->radius, a->heading, a->seed);
     if (int(starts.size()) < a->starts)
       throw InputError(fmt::format("--starts {}: only {} collision-free starts found within {} m", a->starts,
                                    starts.size(), a->radius));

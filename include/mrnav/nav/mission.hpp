@@ -56,8 +56,7 @@ struct MissionOptions {
   double tolerance_deg = 5.0;
   std::filesystem::path goal_file;    // empty: record the goal at the scenario's goal pose
   std::filesystem::path record_goal;  // save the goal used here (recorded or loaded)
-  std::filesystem::path dump_dir;     // per-frame log (frames.csv), every dump_every-th frame's pictures (nav/pictures.hpp)
-  int dump_every = 10;
+  int dump_every = 10;  // with a dump directory (MissionRunner::run): pictures of every dump_every-th frame
 };
 
 struct PathSample {
@@ -101,7 +100,8 @@ class MissionRunner {
   const Goal& goal() const { return goal_; }
   const daemon::DaemonConfig& config() const { return config_; }
   // One mission from `start` (world). Throws Error when the simulated robot cannot be reached over the pty.
-  // `dump_dir` replaces the options' dump_dir for this run (empty: the options').
+  // With `dump_dir`: its per-frame log (frames.csv) and every dump_every-th frame's pictures
+  // (nav/pictures.hpp) go there.
   MissionResult run(const Pose2& start, const std::filesystem::path& dump_dir = {});
 
  private:
