@@ -203,6 +203,7 @@ void read_later_stages(const Table& root, DaemonConfig& c) {
       k.number("flow_search_steer_confidence", ctl.flow_search_steer_confidence, {0, 1});
   ctl.flow_search_steer_degps = k.number("flow_search_steer_degps", ctl.flow_search_steer_degps, {0, 90});
   ctl.flow_bridge_stop_m = k.number("flow_bridge_stop_m", ctl.flow_bridge_stop_m, {0, 10});
+  ctl.flow_verify_back_m = k.number("flow_verify_back_m", ctl.flow_verify_back_m, {0, 5});
   ctl.flow_approach_m = k.number("flow_approach_m", ctl.flow_approach_m, {0, 10});
   ctl.flow_arrive_m = k.number("flow_arrive_m", ctl.flow_arrive_m, {0, 2});
   ctl.flow_stop_position_m = k.number("flow_stop_position_m", ctl.flow_stop_position_m, {0.005, 2});

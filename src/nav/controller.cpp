@@ -316,8 +316,22 @@ daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match,
   if (confident) {
     ++status_.confident_frames;
     const int64_t t = match.stamp.t_ns > 0 ? match.stamp.t_ns : now_ns;
+    // Verification: a near match of a view measured where it was taken, close to the estimate before it.
+    bool confirms = false;
+    if (params_.verify_back_m > 0.0 && tracker_->has_goal() && !match.carried &&
+        match.goal_in_robot.translation().norm() <= params_.verify_back_m) {
+      if (const auto o = tracker_->odometry_at(t))
+        confirms = ((*o * match.goal_in_robot).translation() - tracker_->goal_in_odometry().translation()).norm() <=
+                   kVerifyAgreeM;
+    }
     const auto u = tracker_->measure(match.goal_in_robot, t, params_.fusion_gain, params_.gate_m, params_.gate_rad,
                                      params_.gate_frames);
+    if (u == GoalTracker::Update::Fused && confirms && !verified_) {
+      verified_ = true;
+      spdlog::info("controller: goal estimate confirmed by a match {:.2f} m from it",
+                   match.goal_in_robot.translation().norm());
+    }
+    if (u == GoalTracker::Update::Initialised || u == GoalTracker::Update::Replaced) verified_ = false;
     if (u == GoalTracker::Update::Rejected) ++status_.rejected_matches;
     if (u == GoalTracker::Update::Initialised)
       spdlog::info("controller: goal acquired at ({:.2f}, {:.2f} m, {:.1f} deg) from the robot, confidence {:.2f}",
@@ -382,6 +396,22 @@ daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match,
     return c;
   }
 
+  // Backing up to approach again (verify_back_m): straight back along the goal's axis, keeping the
+  // goal's heading (so that the view stays the goal's and the motion measures depth), until
+  // verify_back_m behind it; on odometry where no match comes. No stop rule meanwhile.
+  auto back_up = [&] {
+    best_rho_ = std::numeric_limits<double>::infinity();  // progress counts from the end of the back-up
+    best_rho_ns_ = now_ns;
+    c.v_mps = -kVerifySpeedMps;
+    c.w_radps = std::clamp(params_.k_alpha * g->theta, -params_.max_turn_rate_radps, params_.max_turn_rate_radps);
+    return c;
+  };
+  if (backing_) {
+    if (g->inverse().x > -params_.verify_back_m) return back_up();
+    backing_ = false;
+    within_run_ = residual_run_ = 0;
+  }
+
   // Stop rules, counted on frames that had a confident match (or, with bridge_stop_m, were bridged by
   // a short stretch of odometry since the last one).
   const bool within = rho <= params_.stop_position_m && std::abs(g->theta) <= params_.stop_heading_rad;
@@ -392,6 +422,15 @@ daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match,
   const bool residual_ok = params_.residual_stop > 0.0 && std::isfinite(goal_residual_) && match.valid &&
                            match.residual <= params_.residual_stop * goal_residual_;
   residual_run_ = residual_ok ? residual_run_ + 1 : 0;
+  if (within_run_ >= params_.stop_frames && params_.verify_back_m > 0.0 && !verified_ && verify_tries_ < kVerifyTries) {
+    // At the estimate, but no near view confirmed it: back up and come again.
+    ++verify_tries_;
+    backing_ = true;
+    within_run_ = residual_run_ = 0;
+    spdlog::info("controller: at the goal estimate, but no near match confirmed it: backing up {:g} m to approach "
+                 "again (try {} of {})", params_.verify_back_m, verify_tries_, kVerifyTries);
+    return back_up();
+  }
   if (within_run_ >= params_.stop_frames) {
     finish(Outcome::Reached, fmt::format("estimate within {:.3f} m and {:.1f} deg on {} frames", rho,
                                          rad2deg(std::abs(g->theta)), within_run_));

@@ -353,8 +353,9 @@ void FlowGridExtension::hand_out(daemon::GpuOutput& out) const {
   out.depth_lowres_intrinsics = s.pipe.depth().intrinsics();
   out.column_depth_m = s.columns;
   out.depth_stamp = s.depth_stamp;
-  out.depth_carried_turn_rad = s.depth_pose && s.measured_pose ? std::abs(wrap_angle(s.depth_pose->theta - s.measured_pose->theta))
-                                                               : 0.0;
+  const bool known = s.depth_pose && s.measured_pose;
+  out.depth_carried_turn_rad = known ? std::abs(wrap_angle(s.depth_pose->theta - s.measured_pose->theta)) : 0.0;
+  out.depth_carried_m = known ? (s.depth_pose->translation() - s.measured_pose->translation()).norm() : 0.0;
 }
 
 FlowField FlowGridExtension::flow() const { return s_ ? s_->field : FlowField(); }

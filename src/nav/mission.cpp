@@ -234,7 +234,7 @@ MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir) {
     if (ec) throw Error(fmt::format("--dump {}: {}", dump_dir.string(), ec.message()));
     log.open(dump_dir / "frames.csv");
     log << "frame,t,true_x,true_y,true_theta_deg,odom_x,odom_y,odom_theta_deg,match_valid,confidence,residual,"
-           "match_x,match_y,match_theta_deg,match_frame,estimate,est_x,est_y,est_theta_deg,v,w_deg\n";
+           "match_x,match_y,match_theta_deg,match_frame,estimate,est_x,est_y,est_theta_deg,v,w_deg,carried\n";
   }
 
   const int64_t tick = to_ns(options_.tick_s);
@@ -311,12 +311,12 @@ MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir) {
       if (log.is_open()) {
         const Pose2& e = ps.goal_estimate;
         log << fmt::format("{},{:.3f},{:.4f},{:.4f},{:.2f},{:.4f},{:.4f},{:.2f},{},{:.3f},{:.4f},{:.4f},{:.4f},{:.2f},{},{},{:.4f},"
-                           "{:.4f},{:.2f},{:.3f},{:.2f}\n",
+                           "{:.4f},{:.2f},{:.3f},{:.2f},{}\n",
                            out.stamp.id, ps.t, ps.truth.x, ps.truth.y, rad2deg(ps.truth.theta), ps.odometry.x,
                            ps.odometry.y, rad2deg(ps.odometry.theta), int(m.valid), m.confidence, m.residual,
                            m.goal_in_robot.x, m.goal_in_robot.y, rad2deg(m.goal_in_robot.theta), m.stamp.id,
                            int(ps.has_estimate),
-                           e.x, e.y, rad2deg(e.theta), cmd.v_mps, rad2deg(cmd.w_radps));
+                           e.x, e.y, rad2deg(e.theta), cmd.v_mps, rad2deg(cmd.w_radps), int(m.carried));
         if (options_.dump_every > 0 && res.frames % options_.dump_every == 1) {
           // Pictures (nav/pictures.hpp): the camera image, the sensor depth, what the matcher built.
           PictureInputs in;

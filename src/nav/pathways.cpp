@@ -213,6 +213,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
       }
     }
     r.valid = true;
+    r.carried = flow && (f.depth_carried_m > kFreshM || f.depth_carried_turn_rad > kFreshRad);
     r.goal_in_robot = m->goal_in_current;
     r.confidence = m->confidence;
     r.overlap = m->overlap;
@@ -250,6 +251,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
   }
 
   static constexpr double kMaxCarriedTurnRad = 10.0 * kPi / 180.0;  // flow depth turned this far unmeasured: no match
+  static constexpr double kFreshM = 0.01, kFreshRad = 1.0 * kPi / 180.0;  // carried less: measured here
   static constexpr double kGlobalMargin = 0.02;  // normalised score by which the global optimum must win
   static constexpr double kFreerSideM = 2.0;     // how far ahead the sides are compared (obstacle turn)
   static constexpr int kObstacleCells = 3;        // occupied cells that make an obstacle (not one stray cell)
@@ -300,6 +302,7 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
       cp.search_steer_confidence = config.controller.flow_search_steer_confidence;
       cp.search_steer_radps = deg2rad(config.controller.flow_search_steer_degps);
       cp.bridge_stop_m = config.controller.flow_bridge_stop_m;
+      cp.verify_back_m = config.controller.flow_verify_back_m;
       cp.approach_m = config.controller.flow_approach_m;
       cp.arrive_m = config.controller.flow_arrive_m;
       cp.stop_position_m = config.controller.flow_stop_position_m;

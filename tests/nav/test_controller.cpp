@@ -33,6 +33,7 @@ class Rig {
     m.clear_ahead_m = clear_ahead_m;
     m.freer_side = freer_side;
     m.stamp.t_ns = t;
+    m.carried = carried;
     if (goal) {
       m.valid = true;
       m.goal_in_robot = *goal;
@@ -44,6 +45,7 @@ class Rig {
   }
   const ControllerStatus& status() const { return controller_.status(); }
   GoalTracker& tracker() { return *tracker_; }
+  bool carried = false;  // the matches' MatchResult::carried
 
  private:
   std::shared_ptr<GoalTracker> tracker_;
@@ -482,6 +484,67 @@ TEST(GoToPose, LooksAroundOnlyWhileTheWeakMatchesDoNotSteer) {
   EXPECT_EQ(r.step(23 * kS).w_radps, 0.0) << "the matches too old: straight on, 3 s after the last steer";
   r.odometry(Pose2{0.5, 0.0, 0.0}, 28 * kS + kS / 10);
   EXPECT_NEAR(std::abs(r.step(28 * kS + kS / 10).w_radps), deg2rad(4.0), 1e-12) << "8 s on: looking around again";
+}
+
+// Verification (the flow-grid pathway's verify_back_m): an estimate from a far match is not stopped at
+// until a near match of measured (not carried) depth agrees with it; the robot backs up along the goal's
+// axis, keeping its heading, and comes again. Carried or far matches do not confirm; after kVerifyTries
+// back-ups the stop rule holds as it would without verification.
+TEST(GoToPose, StopsOnlyOnceANearMeasuredMatchConfirmsTheEstimate) {
+  ControllerParams p = immediate();
+  p.verify_back_m = 0.6;
+  p.fusion_gain = 0.5;
+  const Pose2 goal{3.0, 0.0, 0.0};
+  int64_t t = kS;
+  auto at = [&](Rig& r, const Pose2& pose, std::optional<Pose2> match = std::nullopt, bool carried = false) {
+    t += kS / 10;
+    r.odometry(pose, t);
+    r.carried = carried;
+    return r.step(t, match ? std::optional<Pose2>(pose.inverse() * *match) : std::nullopt);
+  };
+  Rig r(p);
+  at(r, Pose2{}, goal);  // acquired 3 m away
+  ASSERT_TRUE(r.tracker().has_goal());
+  // At the goal: carried matches that agree count for the stop rule, but confirm nothing.
+  const Pose2 there = goal * Pose2{0.0, 0.0, deg2rad(1.0)};
+  daemon::MotorCommand c;
+  for (int i = 0; i < 3; ++i) c = at(r, there, goal, true);
+  EXPECT_EQ(r.status().outcome, Outcome::Running);
+  EXPECT_NEAR(c.v_mps, -0.1, 1e-12) << "backing up";
+  EXPECT_LT(c.w_radps, 0.0) << "... turning right, to the goal's heading";
+  // Backing on odometry alone, no stop rule meanwhile, until 0.6 m behind the goal; then forward again.
+  c = at(r, goal * Pose2{-0.3, 0.0, 0.0});
+  EXPECT_LT(c.v_mps, 0.0);
+  c = at(r, goal * Pose2{-0.61, 0.0, 0.0});
+  EXPECT_GT(c.v_mps, 0.0) << "approaching again";
+  // A measured match 0.55 m from the goal, 3 cm from the estimate: confirmed.
+  at(r, goal * Pose2{-0.55, 0.0, 0.0}, goal * Pose2{0.03, 0.0, 0.0});
+  for (int i = 0; i < 3; ++i) at(r, goal * Pose2{0.01, 0.0, 0.0}, goal * Pose2{0.01, 0.0, 0.0});
+  EXPECT_EQ(r.status().outcome, Outcome::Reached);
+
+  // Never confirmed (a far or disagreeing match does not count): two back-ups, then the stop rule.
+  Rig n(p);
+  at(n, Pose2{}, goal);
+  at(n, goal * Pose2{-0.8, 0.0, 0.0}, goal * Pose2{0.0, 0.1, 0.0});   // measured, but 0.8 m away
+  at(n, goal * Pose2{-0.5, 0.0, 0.0}, goal * Pose2{0.0, -0.12, 0.0});  // near, but 7 cm from the estimate
+  int backups = 0;
+  for (int k = 0; k < 40 && n.status().outcome == Outcome::Running; ++k) {
+    const Pose2 est = n.tracker().goal_in_odometry();
+    c = at(n, est, est, true);
+    if (c.v_mps < 0.0) {
+      ++backups;
+      at(n, est * Pose2{-0.65, 0.0, 0.0});  // backed up
+    }
+  }
+  EXPECT_EQ(backups, 2);
+  EXPECT_EQ(n.status().outcome, Outcome::Reached);
+
+  // Off (verify_back_m 0): carried matches at the goal stop the robot at once.
+  p.verify_back_m = 0.0;
+  Rig off(p);
+  at(off, Pose2{}, goal);
+  for (int i = 0; i < 3; ++i) at(off, there, goal, true);
+  EXPECT_EQ(off.status().outcome, Outcome::Reached);
 }
 
 TEST(GoalTracker, OdometryInterpolatesBetweenSips) {

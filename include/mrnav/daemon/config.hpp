@@ -153,6 +153,7 @@ struct DaemonConfig {
     double flow_search_steer_confidence = 0.02;
     double flow_search_steer_degps = 5.0;
     double flow_bridge_stop_m = 3.0;
+    double flow_verify_back_m = 0.6;
     double flow_approach_m = 0.6;
     double flow_arrive_m = 0.02;
     double flow_stop_position_m = 0.03;

@@ -44,6 +44,9 @@ struct MatchResult {
   int correspondences = 0;   // lines matched (line pathway)
   double residual = 0.0;     // representation residual after alignment
   FrameStamp stamp;          // the frame goal_in_robot holds at (its t_ns): the matcher may set it, else CpuStage does
+  // The representation was not measured at `stamp` but carried there from an earlier pose (optic-flow
+  // depth through a turn or a baseline too short to measure): a match of it repeats an older view's.
+  bool carried = false;
   // Grid pathways: the free path straight ahead in the current grid (OccupancyGrid::clear_ahead, metres
   // from the robot at `stamp`, +inf: nothing in the corridor), set whether or not the goal matched;
   // negative: not measured this frame (no grid).

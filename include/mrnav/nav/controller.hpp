@@ -93,6 +93,13 @@ struct ControllerParams {
   // accepted match is at most this (0: off). The flow-grid pathway's flow_bridge_stop_m: a camera
   // turning in place to the goal's heading measures no depth, so no match comes while it aligns.
   double bridge_stop_m = 0.0;
+  // Verification before the stop (0: off): the stop rule holds only once a confident match of a view
+  // measured where it was taken (MatchResult::carried false), within verify_back_m of the goal estimate,
+  // agreed with the estimate within kVerifyAgreeM. Arriving without one the robot backs up verify_back_m
+  // along the goal's axis at kVerifySpeedMps and approaches again, at most kVerifyTries times. The
+  // flow-grid pathway's flow_verify_back_m: its far matches are biased sideways by up to 0.3 m, its near
+  // ones are not, and a robot standing at the goal measures no depth.
+  double verify_back_m = 0.0;
   // Obstacle stop (grid pathways, MatchResult::clear_ahead_m): no forward motion while the free path
   // ahead, less the odometry driven since that grid, is below obstacle_stop_m (0: off); blocked for
   // obstacle_wait_s ends the run. A reading taken more than kObstacleTurnRad ago in heading is void.
@@ -205,6 +212,9 @@ class GoToPoseController final : public daemon::Controller {
   // The polar law with its wrapper for a goal at `g` in the robot frame.
   void command_for(const Pose2& g, double speed_factor, double& v, double& w);
   static constexpr double kBackUpM = 0.3;  // closer than this a goal behind is reached backwards
+  static constexpr double kVerifyAgreeM = 0.05;    // a near match confirms the estimate this close
+  static constexpr double kVerifySpeedMps = 0.1;   // backing up: above keyframe_m / 2 per keyframe_s, so it measures
+  static constexpr int kVerifyTries = 2;
 
   ControllerParams params_;
   std::shared_ptr<GoalTracker> tracker_;
@@ -217,6 +227,9 @@ class GoToPoseController final : public daemon::Controller {
   int64_t best_rho_ns_ = 0;
   double best_heading_ = std::numeric_limits<double>::infinity();
   bool aligning_ = false;
+  bool verified_ = false;  // a near, measured match agreed with the estimate (verify_back_m)
+  bool backing_ = false;   // backing up along the goal's axis to approach again
+  int verify_tries_ = 0;
   bool searching_ = false;
   double search_origin_ = 0.0;
   double search_dir_ = 1.0;
