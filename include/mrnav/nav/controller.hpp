@@ -32,6 +32,9 @@
 // that much odometry since the last accepted match, which may also turn the robot in place at the goal
 // after the confidence gate has stopped it), or (residual_stop > 0) when the matcher's residual
 // was at most residual_stop times the goal's own re-capture residual on stop_frames consecutive frames.
+// Verification (verify_back_m > 0, the flow-grid pathway): the first rule holds only once a near match
+// of measured depth has confirmed the estimate; until then, arriving, the robot backs up along the goal's
+// axis and approaches again (at most kVerifyTries times).
 // Obstacle stop (grid pathways): no forward motion while the current grid's free path straight ahead
 // (MatchResult::clear_ahead_m, less the odometry driven since) is shorter than obstacle_stop_m; turning
 // stays allowed, and while searching the robot turns in place towards the grid's freer side
