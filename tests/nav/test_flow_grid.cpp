@@ -126,6 +126,7 @@ TEST_F(FlowGrid, DepthCarriedThroughATurnInPlaceSaysHowFarItTurned) {
     if (!fg.last().keyframe || out.depth_stamp.id == 0) return;
     if (i < 20) {
       last_straight = out.depth_carried_turn_rad;
+      EXPECT_EQ(out.depth_carried_m, 0.0) << "frame " << i << ": measured where it was taken";
     } else {
       end_of_turn = out.depth_carried_turn_rad;
       EXPECT_FALSE(fg.last().depth_updated) << "frame " << i << ": a turn in place measures no depth";

@@ -77,7 +77,7 @@ struct GpuOutput {
   FrameStamp depth_stamp;              // the frame depth_lowres_m belongs to (an earlier one; id 0: none)
   double depth_carried_turn_rad = 0.0;  // how far the camera turned since depth_lowres_m was last measured
                                         // (carried along the turn by the egomotion, not measured)
-  double depth_carried_m = 0.0;        // ... and how far the camera moved since (short baselines carry it too)
+  double depth_carried_m = 0.0;        // ... and how far the robot moved since (short baselines carry it too)
   std::vector<float> column_depth_m;   // per-column nearest obstacle depth within the height band
   // Fast Line Finder per-pixel stage at the working size (match::FlfPixelView's layout): per pixel a
   // label word (bits 0-7 bucket in partition A, 8-15 in B, 0xFF none) and the gradient (gx, gy).
