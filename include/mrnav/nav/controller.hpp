@@ -100,7 +100,7 @@ struct ControllerParams {
   // measured where it was taken (MatchResult::carried false), within verify_back_m of the goal estimate,
   // agreed with the estimate within kVerifyAgreeM. Arriving without one the robot backs up verify_back_m
   // along the goal's axis at kVerifySpeedMps and approaches again, at most kVerifyTries times. The
-  // flow-grid pathway's flow_verify_back_m: its far matches are biased sideways by up to 0.3 m, its near
+  // flow-grid pathway's flow_verify_back_m: its far matches are biased sideways by 0.1 to 0.4 m, its near
   // ones are not, and a robot standing at the goal measures no depth.
   double verify_back_m = 0.0;
   // Obstacle stop (grid pathways, MatchResult::clear_ahead_m): no forward motion while the free path
