@@ -7,8 +7,8 @@
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const int kAxis = 0;
 
-layout(set = 0, binding = 0) readonly buffer Src { float src[]; };
-layout(set = 0, binding = 1) writeonly buffer Dst { float dst[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;  // texel buffers (gpu/kernel.hpp)
+layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer dst;
 layout(set = 0, binding = 2) readonly buffer Taps { float taps[]; };
 layout(push_constant) uniform Push {
   int width;
@@ -16,18 +16,20 @@ layout(push_constant) uniform Push {
   int radius;
 } pc;
 
+float S(int i) { return imageLoad(src, i).x; }
+
 void main() {
   const ivec2 p = ivec2(gl_GlobalInvocationID.xy);
   if (p.x >= pc.width || p.y >= pc.height) return;
-  float sum = taps[0] * src[p.y * pc.width + p.x];
+  float sum = taps[0] * S(p.y * pc.width + p.x);
   if (kAxis == 0) {
     const int row = p.y * pc.width;
     for (int k = 1; k <= pc.radius; ++k)
-      sum += taps[k] * (src[row + reflect101(p.x - k, pc.width)] + src[row + reflect101(p.x + k, pc.width)]);
+      sum += taps[k] * (S(row + reflect101(p.x - k, pc.width)) + S(row + reflect101(p.x + k, pc.width)));
   } else {
     for (int k = 1; k <= pc.radius; ++k)
-      sum += taps[k] * (src[reflect101(p.y - k, pc.height) * pc.width + p.x] +
-                        src[reflect101(p.y + k, pc.height) * pc.width + p.x]);
+      sum += taps[k] * (S(reflect101(p.y - k, pc.height) * pc.width + p.x) +
+                        S(reflect101(p.y + k, pc.height) * pc.width + p.x));
   }
-  dst[p.y * pc.width + p.x] = sum;
+  imageStore(dst, p.y * pc.width + p.x, vec4(sum));
 }

@@ -5,9 +5,10 @@
 // CPU reference: vision::ref::gradient.
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
-layout(set = 0, binding = 0) readonly buffer Src { float src[]; };
-layout(set = 0, binding = 1) writeonly buffer Gx { float gx[]; };
-layout(set = 0, binding = 2) writeonly buffer Gy { float gy[]; };
+// Texel buffers (gpu/kernel.hpp).
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;
+layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer gx;
+layout(set = 0, binding = 2, r32f) uniform writeonly restrict imageBuffer gy;
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -20,6 +21,6 @@ void main() {
   const int i = p.y * w + p.x;
   const int xl = max(p.x - 1, 0), xr = min(p.x + 1, w - 1);
   const int yu = max(p.y - 1, 0), yd = min(p.y + 1, h - 1);
-  gx[i] = 0.5 * (src[p.y * w + xr] - src[p.y * w + xl]);
-  gy[i] = 0.5 * (src[yd * w + p.x] - src[yu * w + p.x]);
+  imageStore(gx, i, vec4(0.5 * (imageLoad(src, p.y * w + xr).x - imageLoad(src, p.y * w + xl).x)));
+  imageStore(gy, i, vec4(0.5 * (imageLoad(src, yd * w + p.x).x - imageLoad(src, yu * w + p.x).x)));
 }

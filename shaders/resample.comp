@@ -1,5 +1,6 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
+#define MRNAV_LOAD(BUF, I) imageLoad(BUF, I).x
 #include "image.glsl"
 // Resampling for pyramids (any factor) and flow upsampling: dst(x, y) = gain * src(x * scale_x,
 // y * scale_y), bicubic (specialization constant 3 = 1) or bilinear, taps clamped to the image.
@@ -8,8 +9,8 @@
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kBicubic = true;
 
-layout(set = 0, binding = 0) readonly buffer Src { float src[]; };
-layout(set = 0, binding = 1) writeonly buffer Dst { float dst[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;  // texel buffers (gpu/kernel.hpp)
+layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer dst;
 layout(push_constant) uniform Push {
   int src_width;
   int src_height;
@@ -28,5 +29,5 @@ void main() {
   const float x = float(p.x) * pc.scale_x, y = float(p.y) * pc.scale_y;
   const float v = kBicubic ? img_bicubic(x, y, pc.src_width, pc.src_height)
                            : img_bilinear(x, y, pc.src_width, pc.src_height);
-  dst[p.y * pc.dst_width + p.x] = pc.gain * v;
+  imageStore(dst, p.y * pc.dst_width + p.x, vec4(pc.gain * v));
 }

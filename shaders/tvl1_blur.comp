@@ -19,8 +19,8 @@ layout(constant_id = 3) const int kAxis = 0;
 layout(constant_id = 4) const bool kAffine = false;
 layout(constant_id = 5) const bool kDecimate = false;
 
-layout(set = 0, binding = 0) readonly buffer Src { float src[]; };
-layout(set = 0, binding = 1) writeonly buffer Dst { float dst[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;  // texel buffers (gpu/kernel.hpp)
+layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer dst;
 layout(set = 0, binding = 2) readonly buffer Taps { float taps[]; };
 layout(set = 0, binding = 3) readonly buffer Range { float range[]; };
 layout(push_constant) uniform Push {
@@ -28,6 +28,8 @@ layout(push_constant) uniform Push {
   int height;
   int radius;
 } pc;
+
+float S(int i) { return imageLoad(src, i).x; }
 
 void main() {
   const ivec2 p = ivec2(gl_GlobalInvocationID.xy);
@@ -39,17 +41,17 @@ void main() {
   const int c = (kAxis == 0 ? p.x : p.y) * (kDecimate ? 2 : 1);
   const int base = kAxis == 0 ? p.y * pc.width : p.x;
   const int step = kAxis == 0 ? 1 : ow;  // the source row length is the output's (x is not decimated)
-  float sum = taps[0] * src[base + c * step];
+  float sum = taps[0] * S(base + c * step);
   if (pc.radius < n) {  // uniform: one reflection at most on either side
     for (int k = 1; k <= pc.radius; ++k) {
       const int l = abs(c - k);
       const int r = c + k < n ? c + k : 2 * n - 2 - (c + k);
-      sum += taps[k] * (src[base + l * step] + src[base + r * step]);
+      sum += taps[k] * (S(base + l * step) + S(base + r * step));
     }
   } else {
     for (int k = 1; k <= pc.radius; ++k)
-      sum += taps[k] * (src[base + reflect101(c - k, n) * step] + src[base + reflect101(c + k, n) * step]);
+      sum += taps[k] * (S(base + reflect101(c - k, n) * step) + S(base + reflect101(c + k, n) * step));
   }
   if (kAffine) sum = (sum - range[0]) * range[1];
-  dst[p.y * ow + p.x] = sum;
+  imageStore(dst, p.y * ow + p.x, vec4(sum));
 }

@@ -5,12 +5,13 @@
 //   grad u_d = forward differences (0 on the last column / row)
 //   p_d <- (p_d + (tau/theta) grad u_d) / (1 + (tau/theta) |grad u_d|)
 // Reads u at the pixel and its right and lower neighbours; writes p at the pixel only.
-// Layout: u = (u1, u2), p = (p11, p12, p21, p22) (see tvl1_primal.comp).
+// Layout: u = (u1, u2), p = (p11, p12, p21, p22) (see tvl1_primal.comp), as texel buffers (imageBuffer:
+// on lavapipe 3 to 4 times faster than indexed storage-buffer reads; see gpu/kernel.hpp).
 // CPU reference: vision::ref::tvl1_dual (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
-layout(set = 0, binding = 0) readonly buffer U { vec2 u[]; };
-layout(set = 0, binding = 1) buffer P { vec4 p[]; };
+layout(set = 0, binding = 0, rg32f) uniform readonly restrict imageBuffer u;
+layout(set = 0, binding = 1, rgba32f) uniform restrict imageBuffer p;
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -22,11 +23,11 @@ void main() {
   const int w = pc.width, h = pc.height;
   if (q.x >= w || q.y >= h) return;
   const int i = q.y * w + q.x;
-  const vec2 a = u[i];
+  const vec2 a = imageLoad(u, i).xy;
   vec2 dx = vec2(0.0), dy = vec2(0.0);  // forward differences of (u1, u2) along x and y
-  if (q.x < w - 1) dx = u[i + 1] - a;
-  if (q.y < h - 1) dy = u[i + w] - a;
+  if (q.x < w - 1) dx = imageLoad(u, i + 1).xy - a;
+  if (q.y < h - 1) dy = imageLoad(u, i + w).xy - a;
   const float n1 = 1.0 + pc.taut * sqrt(dx.x * dx.x + dy.x * dy.x);
   const float n2 = 1.0 + pc.taut * sqrt(dx.y * dx.y + dy.y * dy.y);
-  p[i] = (p[i] + pc.taut * vec4(dx.x, dy.x, dx.y, dy.y)) / vec4(n1, n1, n2, n2);
+  imageStore(p, i, (imageLoad(p, i) + pc.taut * vec4(dx.x, dy.x, dx.y, dy.y)) / vec4(n1, n1, n2, n2));
 }

@@ -9,8 +9,8 @@
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const int kRadius = 1;
 
-layout(set = 0, binding = 0) readonly buffer Src { vec2 src[]; };
-layout(set = 0, binding = 1) writeonly buffer Dst { vec2 dst[]; };
+layout(set = 0, binding = 0, rg32f) uniform readonly restrict imageBuffer src;  // texel buffers (gpu/kernel.hpp)
+layout(set = 0, binding = 1, rg32f) uniform writeonly restrict imageBuffer dst;
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -27,21 +27,21 @@ void main() {
   const int yp1 = min(q.y + 1, h - 1) * w, yp2 = min(q.y + 2, h - 1) * w;
   if (kRadius == 1) {
     vec2 v[9];
-    v[0] = src[ym1 + xm1], v[1] = src[ym1 + x0], v[2] = src[ym1 + xp1];
-    v[3] = src[y0 + xm1], v[4] = src[y0 + x0], v[5] = src[y0 + xp1];
-    v[6] = src[yp1 + xm1], v[7] = src[yp1 + x0], v[8] = src[yp1 + xp1];
+    v[0] = imageLoad(src, ym1 + xm1).xy, v[1] = imageLoad(src, ym1 + x0).xy, v[2] = imageLoad(src, ym1 + xp1).xy;
+    v[3] = imageLoad(src, y0 + xm1).xy, v[4] = imageLoad(src, y0 + x0).xy, v[5] = imageLoad(src, y0 + xp1).xy;
+    v[6] = imageLoad(src, yp1 + xm1).xy, v[7] = imageLoad(src, yp1 + x0).xy, v[8] = imageLoad(src, yp1 + xp1).xy;
     MEDIAN9_NETWORK
-    dst[y0 + x0] = MEDIAN9_RESULT;
+    imageStore(dst, y0 + x0, vec4(MEDIAN9_RESULT, 0.0, 0.0));
   } else {
     vec2 v[25];
-    v[0] = src[ym2 + xm2], v[1] = src[ym2 + xm1], v[2] = src[ym2 + x0], v[3] = src[ym2 + xp1], v[4] = src[ym2 + xp2];
-    v[5] = src[ym1 + xm2], v[6] = src[ym1 + xm1], v[7] = src[ym1 + x0], v[8] = src[ym1 + xp1], v[9] = src[ym1 + xp2];
-    v[10] = src[y0 + xm2], v[11] = src[y0 + xm1], v[12] = src[y0 + x0], v[13] = src[y0 + xp1], v[14] = src[y0 + xp2];
-    v[15] = src[yp1 + xm2], v[16] = src[yp1 + xm1], v[17] = src[yp1 + x0], v[18] = src[yp1 + xp1];
-    v[19] = src[yp1 + xp2];
-    v[20] = src[yp2 + xm2], v[21] = src[yp2 + xm1], v[22] = src[yp2 + x0], v[23] = src[yp2 + xp1];
-    v[24] = src[yp2 + xp2];
+    v[0] = imageLoad(src, ym2 + xm2).xy, v[1] = imageLoad(src, ym2 + xm1).xy, v[2] = imageLoad(src, ym2 + x0).xy, v[3] = imageLoad(src, ym2 + xp1).xy, v[4] = imageLoad(src, ym2 + xp2).xy;
+    v[5] = imageLoad(src, ym1 + xm2).xy, v[6] = imageLoad(src, ym1 + xm1).xy, v[7] = imageLoad(src, ym1 + x0).xy, v[8] = imageLoad(src, ym1 + xp1).xy, v[9] = imageLoad(src, ym1 + xp2).xy;
+    v[10] = imageLoad(src, y0 + xm2).xy, v[11] = imageLoad(src, y0 + xm1).xy, v[12] = imageLoad(src, y0 + x0).xy, v[13] = imageLoad(src, y0 + xp1).xy, v[14] = imageLoad(src, y0 + xp2).xy;
+    v[15] = imageLoad(src, yp1 + xm2).xy, v[16] = imageLoad(src, yp1 + xm1).xy, v[17] = imageLoad(src, yp1 + x0).xy, v[18] = imageLoad(src, yp1 + xp1).xy;
+    v[19] = imageLoad(src, yp1 + xp2).xy;
+    v[20] = imageLoad(src, yp2 + xm2).xy, v[21] = imageLoad(src, yp2 + xm1).xy, v[22] = imageLoad(src, yp2 + x0).xy, v[23] = imageLoad(src, yp2 + xp1).xy;
+    v[24] = imageLoad(src, yp2 + xp2).xy;
     MEDIAN25_NETWORK
-    dst[y0 + x0] = MEDIAN25_RESULT;
+    imageStore(dst, y0 + x0, vec4(MEDIAN25_RESULT, 0.0, 0.0));
   }
 }

@@ -13,14 +13,15 @@
 // whole shader run as coroutines, 2.5x slower even on steps that do not check. kSlots = invocations / 4
 // holds every subgroup of size >= 4; slots of absent subgroups stay 0 (zeroed at setup).
 // Only u at this pixel is read and written, so the in-place update is race-free.
-// Layout (packed: on a CPU device every loaded word costs, and fewer streams cost less):
+// Layout (packed: on a CPU device every loaded word costs, and fewer streams cost less), texel buffers
+// (imageBuffer, see gpu/kernel.hpp) but for the partial sums:
 //   u = (u1, u2), p = (p11, p12, p21, p22), terms = (I1wx, I1wy, rho_c, 0).
 // CPU reference: vision::ref::tvl1_primal (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
-layout(set = 0, binding = 0) buffer U { vec2 u[]; };
-layout(set = 0, binding = 1) readonly buffer P { vec4 p[]; };
-layout(set = 0, binding = 2) readonly buffer Terms { vec4 terms[]; };
+layout(set = 0, binding = 0, rg32f) uniform restrict imageBuffer u;
+layout(set = 0, binding = 1, rgba32f) uniform readonly restrict imageBuffer p;
+layout(set = 0, binding = 2, rgba32f) uniform readonly restrict imageBuffer terms;
 layout(set = 0, binding = 3) writeonly buffer Partials { float partials[]; };
 layout(push_constant) uniform Push {
   int width;
@@ -38,16 +39,16 @@ void main() {
   float change = 0.0;
   if (q.x < w && q.y < h) {
     const int i = q.y * w + q.x;
-    const vec4 pi = p[i];
+    const vec4 pi = imageLoad(p, i);
     vec2 div = vec2(0.0);  // (div p1, div p2)
     if (q.x < w - 1) div += pi.xz;
-    if (q.x > 0) div -= p[i - 1].xz;
+    if (q.x > 0) div -= imageLoad(p, i - 1).xz;
     if (q.y < h - 1) div += pi.yw;
-    if (q.y > 0) div -= p[i - w].yw;
-    const vec4 t = terms[i];
+    if (q.y > 0) div -= imageLoad(p, i - w).yw;
+    const vec4 t = imageLoad(terms, i);
     const vec2 g = t.xy;
     const float g2 = g.x * g.x + g.y * g.y;
-    const vec2 a = u[i];
+    const vec2 a = imageLoad(u, i).xy;
     const float rho = t.z + g.x * a.x + g.y * a.y;
     vec2 d = vec2(0.0);
     if (rho < -pc.lt * g2) {
@@ -58,7 +59,7 @@ void main() {
       d = (-rho / g2) * g;
     }
     const vec2 b = a + d + pc.theta * div;
-    u[i] = b;
+    imageStore(u, i, vec4(b, 0.0, 0.0));
     change = (b.x - a.x) * (b.x - a.x) + (b.y - a.y) * (b.y - a.y);
   }
   if (pc.check != 0) {  // uniform: every invocation takes this branch or none does

@@ -1,5 +1,6 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
+#define TVL1_LOAD(BUF, I) imageLoad(BUF, I).x
 #include "tvl1_sample.glsl"
 // TV-L1 per-warp terms (IPOL tvl1flow_lib.c, start of each warp): warp I1 and its gradient by the current
 // flow u (bicubic, specialization constant 3 = 1, or bilinear; the taps computed once for the three) and
@@ -7,17 +8,18 @@
 // packed layout of tvl1_primal.comp (u = (u1, u2)).
 // With border masking (constant 4 = 1), pixels whose x + u lies outside [0, w-1] x [0, h-1] get all terms
 // 0: no data term there (the IPOL reference zeroes the warped images outside the domain).
+// All bindings are texel buffers (imageBuffer, see gpu/kernel.hpp).
 // CPU reference: vision::ref::tvl1_warp_terms (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kBicubic = true;
 layout(constant_id = 4) const bool kBorderMask = true;
 
-layout(set = 0, binding = 0) readonly buffer I0 { float i0[]; };
-layout(set = 0, binding = 1) readonly buffer I1 { float i1[]; };
-layout(set = 0, binding = 2) readonly buffer I1x { float i1x[]; };
-layout(set = 0, binding = 3) readonly buffer I1y { float i1y[]; };
-layout(set = 0, binding = 4) readonly buffer U { vec2 u[]; };
-layout(set = 0, binding = 5) writeonly buffer Terms { vec4 terms[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer i0;
+layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer i1;
+layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer i1x;
+layout(set = 0, binding = 3, r32f) uniform readonly restrict imageBuffer i1y;
+layout(set = 0, binding = 4, rg32f) uniform readonly restrict imageBuffer u;
+layout(set = 0, binding = 5, rgba32f) uniform writeonly restrict imageBuffer terms;
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -28,15 +30,15 @@ void main() {
   const int w = pc.width, h = pc.height;
   if (q.x >= w || q.y >= h) return;
   const int i = q.y * w + q.x;
-  const vec2 f = u[i];
+  const vec2 f = imageLoad(u, i).xy;
   const float x = float(q.x) + f.x, y = float(q.y) + f.y;
   if (kBorderMask && !(x >= 0.0 && x <= float(w - 1) && y >= 0.0 && y <= float(h - 1))) {
-    terms[i] = vec4(0.0);
+    imageStore(terms, i, vec4(0.0));
     return;
   }
   const Taps t = sample_taps(kBicubic, x, y, w, h, w);
-  const float iw = TVL1_SAMPLE(kBicubic, i1, t, 1, 0);
-  const float wx = TVL1_SAMPLE(kBicubic, i1x, t, 1, 0);
-  const float wy = TVL1_SAMPLE(kBicubic, i1y, t, 1, 0);
-  terms[i] = vec4(wx, wy, iw - wx * f.x - wy * f.y - i0[i], 0.0);
+  const float iw = TVL1_SAMPLE(kBicubic, i1, t);
+  const float wx = TVL1_SAMPLE(kBicubic, i1x, t);
+  const float wy = TVL1_SAMPLE(kBicubic, i1y, t);
+  imageStore(terms, i, vec4(wx, wy, iw - wx * f.x - wy * f.y - imageLoad(i0, i).x, 0.0));
 }

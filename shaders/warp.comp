@@ -1,5 +1,6 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
+#define MRNAV_LOAD(BUF, I) imageLoad(BUF, I).x
 #include "image.glsl"
 // Backward warp of an image by a flow field: dst(x) = src(x + u(x)), bicubic (specialization constant 3
 // = 1) or bilinear, taps clamped to the image (IPOL's bicubic_interpolation_warp).
@@ -7,10 +8,11 @@
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kBicubic = true;
 
-layout(set = 0, binding = 0) readonly buffer Src { float src[]; };
-layout(set = 0, binding = 1) readonly buffer U { float u[]; };
-layout(set = 0, binding = 2) readonly buffer V { float v[]; };
-layout(set = 0, binding = 3) writeonly buffer Dst { float dst[]; };
+// Texel buffers (gpu/kernel.hpp).
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;
+layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer u;
+layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer v;
+layout(set = 0, binding = 3, r32f) uniform writeonly restrict imageBuffer dst;
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -22,6 +24,6 @@ void main() {
   const ivec2 p = ivec2(gl_GlobalInvocationID.xy);
   if (p.x >= pc.width || p.y >= pc.height) return;
   const int i = p.y * pc.width + p.x;
-  const float x = float(p.x) + u[i], y = float(p.y) + v[i];
-  dst[i] = kBicubic ? img_bicubic(x, y, pc.width, pc.height) : img_bilinear(x, y, pc.width, pc.height);
+  const float x = float(p.x) + imageLoad(u, i).x, y = float(p.y) + imageLoad(v, i).x;
+  imageStore(dst, i, vec4(kBicubic ? img_bicubic(x, y, pc.width, pc.height) : img_bilinear(x, y, pc.width, pc.height)));
 }

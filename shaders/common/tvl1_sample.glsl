@@ -40,16 +40,29 @@ Taps sample_taps(bool bicubic, float x, float y, int w, int h, int stride) {
   return t;
 }
 
-// BUF[index] for the taps T, at element offset C (a channel of packed data: index * channels + C).
-#define TVL1_ROW4(BUF, T, R, K, C)                                                                   \
-  vec4(BUF[(R + T.col.x) * K + C], BUF[(R + T.col.y) * K + C], BUF[(R + T.col.z) * K + C],          \
-       BUF[(R + T.col.w) * K + C])
-#define TVL1_BICUBIC(BUF, T, K, C)                                                                   \
-  dot(T.wy, vec4(dot(T.wx, TVL1_ROW4(BUF, T, T.row.x, K, C)), dot(T.wx, TVL1_ROW4(BUF, T, T.row.y, K, C)), \
-                 dot(T.wx, TVL1_ROW4(BUF, T, T.row.z, K, C)), dot(T.wx, TVL1_ROW4(BUF, T, T.row.w, K, C))))
-#define TVL1_BILINEAR(BUF, T, K, C)                                                                  \
-  mix(mix(BUF[(T.row.x + T.col.x) * K + C], BUF[(T.row.x + T.col.y) * K + C], T.wx.y),               \
-      mix(BUF[(T.row.y + T.col.x) * K + C], BUF[(T.row.y + T.col.y) * K + C], T.wx.y), T.wy.y)
-#define TVL1_SAMPLE(BICUBIC, BUF, T, K, C) ((BICUBIC) ? TVL1_BICUBIC(BUF, T, K, C) : TVL1_BILINEAR(BUF, T, K, C))
+// Scalar samples: TVL1_LOAD(BUF, I) is element I of BUF, defined by the includer (for an r32f texel
+// buffer: imageLoad(BUF, I).x).
+#define TVL1_ROW4(BUF, T, R)                                                                         \
+  vec4(TVL1_LOAD(BUF, R + T.col.x), TVL1_LOAD(BUF, R + T.col.y), TVL1_LOAD(BUF, R + T.col.z),        \
+       TVL1_LOAD(BUF, R + T.col.w))
+#define TVL1_BICUBIC(BUF, T)                                                                         \
+  dot(T.wy, vec4(dot(T.wx, TVL1_ROW4(BUF, T, T.row.x)), dot(T.wx, TVL1_ROW4(BUF, T, T.row.y)),       \
+                 dot(T.wx, TVL1_ROW4(BUF, T, T.row.z)), dot(T.wx, TVL1_ROW4(BUF, T, T.row.w))))
+#define TVL1_BILINEAR(BUF, T)                                                                        \
+  mix(mix(TVL1_LOAD(BUF, T.row.x + T.col.x), TVL1_LOAD(BUF, T.row.x + T.col.y), T.wx.y),             \
+      mix(TVL1_LOAD(BUF, T.row.y + T.col.x), TVL1_LOAD(BUF, T.row.y + T.col.y), T.wx.y), T.wy.y)
+#define TVL1_SAMPLE(BICUBIC, BUF, T) ((BICUBIC) ? TVL1_BICUBIC(BUF, T) : TVL1_BILINEAR(BUF, T))
+
+// Vector samples of a texel buffer of packed pixels (every channel of imageLoad at once).
+#define TVL1_ROW4_V(BUF, T, R)                                                                       \
+  (T.wx.x * imageLoad(BUF, R + T.col.x) + T.wx.y * imageLoad(BUF, R + T.col.y) +                     \
+   T.wx.z * imageLoad(BUF, R + T.col.z) + T.wx.w * imageLoad(BUF, R + T.col.w))
+#define TVL1_BICUBIC_V(BUF, T)                                                                       \
+  (T.wy.x * TVL1_ROW4_V(BUF, T, T.row.x) + T.wy.y * TVL1_ROW4_V(BUF, T, T.row.y) +                   \
+   T.wy.z * TVL1_ROW4_V(BUF, T, T.row.z) + T.wy.w * TVL1_ROW4_V(BUF, T, T.row.w))
+#define TVL1_BILINEAR_V(BUF, T)                                                                      \
+  mix(mix(imageLoad(BUF, T.row.x + T.col.x), imageLoad(BUF, T.row.x + T.col.y), T.wx.y),             \
+      mix(imageLoad(BUF, T.row.y + T.col.x), imageLoad(BUF, T.row.y + T.col.y), T.wx.y), T.wy.y)
+#define TVL1_SAMPLE_V(BICUBIC, BUF, T) ((BICUBIC) ? TVL1_BICUBIC_V(BUF, T) : TVL1_BILINEAR_V(BUF, T))
 
 #endif

@@ -37,12 +37,23 @@ void CommandList::bind(const Kernel& kernel, std::initializer_list<BufferRef> bu
   assert(push_bytes == kernel.push_bytes() && "push-constant size must match the kernel's layout");
   constexpr size_t kMaxBuffers = 16;
   std::array<vk::DescriptorBufferInfo, kMaxBuffers> infos{};
+  std::array<vk::BufferView, kMaxBuffers> views{};
   std::array<vk::WriteDescriptorSet, kMaxBuffers> writes{};
   uint32_t n = 0;
   for (const BufferRef& b : buffers) {
-    infos[n] = vk::DescriptorBufferInfo{.buffer = b.buffer->handle(), .offset = b.offset, .range = b.range};
-    writes[n] = vk::WriteDescriptorSet{.dstBinding = n, .descriptorCount = 1,
-                                       .descriptorType = vk::DescriptorType::eStorageBuffer, .pBufferInfo = &infos[n]};
+    const vk::Format f = kernel.texel_format(n);
+    if (f == vk::Format::eUndefined) {
+      infos[n] = vk::DescriptorBufferInfo{.buffer = b.buffer->handle(), .offset = b.offset, .range = b.range};
+      writes[n] = vk::WriteDescriptorSet{.dstBinding = n, .descriptorCount = 1,
+                                         .descriptorType = vk::DescriptorType::eStorageBuffer, .pBufferInfo = &infos[n]};
+    } else {
+      if (b.offset != 0 || b.range != VK_WHOLE_SIZE)
+        throw Error(fmt::format("kernel {}: binding {} is a texel buffer and takes a whole buffer", kernel.name(), n));
+      views[n] = b.buffer->texel_view(f);
+      writes[n] = vk::WriteDescriptorSet{.dstBinding = n, .descriptorCount = 1,
+                                         .descriptorType = vk::DescriptorType::eStorageTexelBuffer,
+                                         .pTexelBufferView = &views[n]};
+    }
     ++n;
   }
   const auto* d = ctx_->device().getDispatcher();

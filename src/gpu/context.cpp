@@ -1,6 +1,7 @@
 #include "mrnav/gpu/context.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <cstdlib>
 #include <cstring>
@@ -196,7 +197,11 @@ Context::Context(const ContextOptions& options) {
 
   const float priority = 1.0f;
   vk::DeviceQueueCreateInfo queue_info{.queueFamilyIndex = queue_family_, .queueCount = 1, .pQueuePriorities = &priority};
+  // Storage texel buffers of two-channel formats (rg32f imageBuffer: TV-L1's flow) need the extended
+  // formats; every desktop GPU and lavapipe have them, and a kernel that needs them says so if absent.
   vk::PhysicalDeviceFeatures features{};
+  extended_formats_ = physical_.getFeatures().shaderStorageImageExtendedFormats == VK_TRUE;
+  features.shaderStorageImageExtendedFormats = extended_formats_ ? VK_TRUE : VK_FALSE;
   vk::DeviceCreateInfo device_info{.queueCreateInfoCount = 1,
                                    .pQueueCreateInfos = &queue_info,
                                    .enabledExtensionCount = static_cast<uint32_t>(extensions.size()),
@@ -206,8 +211,11 @@ Context::Context(const ContextOptions& options) {
   queue_ = vk::raii::Queue(device_, queue_family_, 0);
   oneshot_pool_ = vk::raii::CommandPool(
       device_, {.flags = vk::CommandPoolCreateFlagBits::eResetCommandBuffer, .queueFamilyIndex = queue_family_});
-  vk::DescriptorPoolSize sizes{.type = vk::DescriptorType::eStorageBuffer, .descriptorCount = 4096};
-  oneshot_descriptors_ = vk::raii::DescriptorPool(device_, {.maxSets = 512, .poolSizeCount = 1, .pPoolSizes = &sizes});
+  const std::array<vk::DescriptorPoolSize, 2> sizes{
+      vk::DescriptorPoolSize{.type = vk::DescriptorType::eStorageBuffer, .descriptorCount = 4096},
+      vk::DescriptorPoolSize{.type = vk::DescriptorType::eStorageTexelBuffer, .descriptorCount = 4096}};
+  oneshot_descriptors_ = vk::raii::DescriptorPool(
+      device_, {.maxSets = 512, .poolSizeCount = uint32_t(sizes.size()), .pPoolSizes = sizes.data()});
 
   // Unified memory: a device-local type that is also host-visible and coherent, on a device where it is
   // the normal case (CPU or integrated). On discrete GPUs device buffers stay in plain VRAM.

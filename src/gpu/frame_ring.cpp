@@ -1,5 +1,7 @@
 #include "mrnav/gpu/frame_ring.hpp"
 
+#include <array>
+
 #include <fmt/core.h>
 
 namespace mrnav::gpu {
@@ -21,8 +23,11 @@ FrameRing::FrameRing(Context& ctx, uint32_t slots, uint32_t max_marks, uint32_t 
     s->log_.names.reserve(max_marks + 1);
     s->timings_.reserve(max_marks + 1);
     if (!ctx.has_push_descriptors()) {
-      vk::DescriptorPoolSize size{.type = vk::DescriptorType::eStorageBuffer, .descriptorCount = max_dispatches * 8};
-      s->descriptors_ = vk::raii::DescriptorPool(ctx.device(), {.maxSets = max_dispatches, .poolSizeCount = 1, .pPoolSizes = &size});
+      const std::array<vk::DescriptorPoolSize, 2> sizes{
+          vk::DescriptorPoolSize{.type = vk::DescriptorType::eStorageBuffer, .descriptorCount = max_dispatches * 8},
+          vk::DescriptorPoolSize{.type = vk::DescriptorType::eStorageTexelBuffer, .descriptorCount = max_dispatches * 8}};
+      s->descriptors_ = vk::raii::DescriptorPool(
+          ctx.device(), {.maxSets = max_dispatches, .poolSizeCount = uint32_t(sizes.size()), .pPoolSizes = sizes.data()});
     }
     s->command_buffer_ = std::move(buffers[i]);
     s->cmd_.emplace(ctx, *s->command_buffer_, *s->descriptors_,

@@ -3,8 +3,73 @@
 #include <fmt/core.h>
 
 #include "mrnav/core/error.hpp"
+#include "mrnav/gpu/buffer.hpp"
 
 namespace mrnav::gpu {
+
+std::vector<vk::Format> shader_bindings(const ShaderCode& code) {
+  // SPIR-V: a 5-word header, then instructions whose first word is (word count << 16) | opcode.
+  constexpr uint32_t kOpTypeImage = 25, kOpTypePointer = 32, kOpVariable = 59, kOpDecorate = 71;
+  constexpr uint32_t kDecorationBinding = 33, kDecorationDescriptorSet = 34;
+  constexpr uint32_t kDimBuffer = 5;
+  struct Id {
+    uint32_t op = 0;
+    uint32_t type = 0;  // pointee (OpTypePointer) or pointer type (OpVariable)
+    uint32_t dim = 0, format = 0;
+    int binding = -1, set = 0;
+  };
+  const uint32_t* w = code.words;
+  const size_t n = code.word_count;
+  if (n < 5 || w[0] != 0x07230203u) throw Error(fmt::format("shader {}: not SPIR-V", code.name));
+  std::vector<Id> ids(w[3]);  // the id bound
+  auto at = [&](uint32_t id) -> Id& {
+    if (id >= ids.size()) throw Error(fmt::format("shader {}: id {} past the bound", code.name, id));
+    return ids[id];
+  };
+  for (size_t i = 5; i < n;) {
+    const uint32_t count = w[i] >> 16, op = w[i] & 0xffffu;
+    if (count == 0 || i + count > n) throw Error(fmt::format("shader {}: truncated instruction", code.name));
+    const uint32_t* a = w + i + 1;
+    if (op == kOpTypeImage && count >= 9) {
+      Id& t = at(a[0]);
+      t = {.op = op, .dim = a[2], .format = a[7]};
+    } else if (op == kOpTypePointer && count >= 4) {
+      at(a[0]).op = op;
+      at(a[0]).type = a[2];
+    } else if (op == kOpVariable && count >= 4) {
+      at(a[1]).op = op;
+      at(a[1]).type = a[0];
+    } else if (op == kOpDecorate && count >= 4) {
+      if (a[1] == kDecorationBinding) at(a[0]).binding = int(a[2]);
+      if (a[1] == kDecorationDescriptorSet) at(a[0]).set = int(a[2]);
+    }
+    i += count;
+  }
+  std::vector<vk::Format> out;
+  for (const Id& v : ids) {
+    if (v.op != kOpVariable || v.binding < 0) continue;
+    if (v.set != 0) throw Error(fmt::format("shader {}: binding {} is in set {}, kernels use set 0", code.name, v.binding, v.set));
+    const Id& pointee = at(at(v.type).type);
+    vk::Format f = vk::Format::eUndefined;
+    if (pointee.op == kOpTypeImage) {
+      if (pointee.dim != kDimBuffer)
+        throw Error(fmt::format("shader {}: binding {} is an image, kernels bind buffers", code.name, v.binding));
+      switch (pointee.format) {  // SPIR-V ImageFormat
+        case 1: f = vk::Format::eR32G32B32A32Sfloat; break;
+        case 3: f = vk::Format::eR32Sfloat; break;
+        case 6: f = vk::Format::eR32G32Sfloat; break;
+        case 24: f = vk::Format::eR32Sint; break;
+        case 33: f = vk::Format::eR32Uint; break;
+        default:
+          throw Error(fmt::format("shader {}: binding {} has texel format {} (SPIR-V ImageFormat)", code.name,
+                                  v.binding, pointee.format));
+      }
+    }
+    if (out.size() <= size_t(v.binding)) out.resize(size_t(v.binding) + 1, vk::Format::eUndefined);
+    out[size_t(v.binding)] = f;
+  }
+  return out;
+}
 
 Kernel::Kernel(const Context& ctx, const KernelDesc& desc)
     : buffers_(desc.buffers), push_bytes_(desc.push_bytes), local_size_(desc.local_size) {
@@ -21,10 +86,29 @@ Kernel::Kernel(const Context& ctx, const KernelDesc& desc)
     throw Error(fmt::format("kernel {}: {} push-constant bytes exceed the device's {}", name_, desc.push_bytes,
                             lim.maxPushConstantsSize));
 
+  texel_ = shader_bindings(code);
+  if (texel_.size() > desc.buffers)
+    throw Error(fmt::format("kernel {}: the shader declares binding {}, the kernel {} bindings", name_,
+                            texel_.size() - 1, desc.buffers));
   std::vector<vk::DescriptorSetLayoutBinding> bindings;
-  for (uint32_t i = 0; i < desc.buffers; ++i)
-    bindings.push_back({.binding = i, .descriptorType = vk::DescriptorType::eStorageBuffer, .descriptorCount = 1,
+  for (uint32_t i = 0; i < desc.buffers; ++i) {
+    const vk::Format f = texel_format(i);
+    if (f != vk::Format::eUndefined) {
+      (void)texel_bytes(f);  // a format the buffers can view
+      if (f == vk::Format::eR32G32Sfloat && !ctx.has_extended_storage_formats())
+        throw Error(fmt::format("kernel {}: {} lacks shaderStorageImageExtendedFormats (rg32f texel buffers)", name_,
+                                ctx.device_name()));
+      if (!(ctx.physical_device().getFormatProperties(f).bufferFeatures &
+            vk::FormatFeatureFlagBits::eStorageTexelBuffer))
+        throw Error(fmt::format("kernel {}: {} has no storage texel buffers of {}", name_, ctx.device_name(),
+                                vk::to_string(f)));
+    }
+    bindings.push_back({.binding = i,
+                        .descriptorType = f == vk::Format::eUndefined ? vk::DescriptorType::eStorageBuffer
+                                                                      : vk::DescriptorType::eStorageTexelBuffer,
+                        .descriptorCount = 1,
                         .stageFlags = vk::ShaderStageFlagBits::eCompute});
+  }
   vk::DescriptorSetLayoutCreateFlags flags{};
   if (ctx.has_push_descriptors()) flags |= vk::DescriptorSetLayoutCreateFlagBits::ePushDescriptorKHR;
   set_layout_ = vk::raii::DescriptorSetLayout(

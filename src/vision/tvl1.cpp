@@ -61,8 +61,8 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
     minmax_[f] = kernel(ctx, ShaderId::tvl1_minmax, 4, sizeof(Tvl1CountPush), kLocal1d, {f == 1});
   if (median_radius > 0)
     median_ = kernel(ctx, ShaderId::tvl1_median, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
-  upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample, 2, sizeof(ResamplePush), kLocal2d, {int32_t{2}, bicubic});
-  upsample_p_ = kernel(ctx, ShaderId::tvl1_upsample, 2, sizeof(ResamplePush), kLocal2d, {int32_t{4}, false});
+  upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample_flow, 2, sizeof(ResamplePush), kLocal2d, {bicubic});
+  upsample_p_ = kernel(ctx, ShaderId::tvl1_upsample_dual, 2, sizeof(ResamplePush), kLocal2d, {false});
   unpack_ = kernel(ctx, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
   solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
   for (int axis = 0; axis < 2; ++axis)

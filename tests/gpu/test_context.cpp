@@ -90,6 +90,27 @@ TEST_F(Core, EveryRegisteredShaderBuildsAPipeline) {
   EXPECT_EQ(gpu::all_shaders().size(), gpu::kShaderCount);
 }
 
+TEST(ShaderBindings, ReadFromTheSpirv) {
+  using F = vk::Format;
+  // tvl1_dual.comp: u (rg32f) and p (rgba32f) as texel buffers.
+  EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::tvl1_dual)),
+            (std::vector<F>{F::eR32G32Sfloat, F::eR32G32B32A32Sfloat}));
+  // tvl1_primal.comp: u, p, terms as texel buffers, the partial sums a storage buffer.
+  EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::tvl1_primal)),
+            (std::vector<F>{F::eR32G32Sfloat, F::eR32G32B32A32Sfloat, F::eR32G32B32A32Sfloat, F::eUndefined}));
+  EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::gradient)),
+            (std::vector<F>{F::eR32Sfloat, F::eR32Sfloat, F::eR32Sfloat}));
+  // convert_u8.comp: storage buffers only.
+  EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::convert_u8)), (std::vector<F>{F::eUndefined, F::eUndefined}));
+  const uint32_t not_spirv[6] = {1, 2, 3, 4, 5, 6};
+  EXPECT_THROW(gpu::shader_bindings(gpu::ShaderCode{"bad", not_spirv, 6}), Error);
+}
+
+TEST_F(Core, KernelRejectsTooFewBindingsForItsShader) {
+  EXPECT_THROW(gpu::Kernel(ctx(), gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 2, .push_bytes = 8}),
+               Error);
+}
+
 TEST_F(Core, KernelRejectsAnOversizedWorkgroup) {
   EXPECT_THROW(gpu::Kernel(ctx(), gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8,
                                                   .local_size = {4096, 4096, 1}}),

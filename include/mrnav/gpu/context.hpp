@@ -60,6 +60,8 @@ class Context {
   const vk::PhysicalDeviceLimits& limits() const { return limits_; }
 
   bool has_push_descriptors() const { return push_descriptors_; }
+  // shaderStorageImageExtendedFormats enabled (rg32f and other two-channel storage texel buffers).
+  bool has_extended_storage_formats() const { return extended_formats_; }
   bool has_timestamps() const { return timestamp_valid_bits_ > 0; }
   double timestamp_period_ns() const { return timestamp_period_ns_; }
   // Timestamp marks on (default) or off at run time, for measuring what the profiling costs: while off,
@@ -105,6 +107,7 @@ class Context {
   vk::PhysicalDeviceMemoryProperties memory_{};
   bool validation_ = false;
   bool push_descriptors_ = false;
+  bool extended_formats_ = false;
   bool unified_memory_ = false;
   uint32_t timestamp_valid_bits_ = 0;
   double timestamp_period_ns_ = 1.0;

@@ -1,9 +1,14 @@
 #pragma once
-// A compute kernel: one shader from the registry as a pipeline with its layout. Bindings are storage
-// buffers 0..buffers-1 in set 0 (GLSL: layout(set = 0, binding = i) buffer ...), plus one push-constant
-// block of push_bytes. Specialization constants: ids 0, 1, 2 are the workgroup size
-// (layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;), ids 3... are the
-// kernel's own (spec values below, in order, as 32-bit words).
+// A compute kernel: one shader from the registry as a pipeline with its layout. Bindings 0..buffers-1 in
+// set 0 are storage buffers (GLSL: layout(set = 0, binding = i) buffer ...) or storage texel buffers
+// (layout(set = 0, binding = i, rg32f) uniform imageBuffer ...), as the shader declares them (read from
+// its SPIR-V), plus one push-constant block of push_bytes. Texel buffers exist for CPU devices: lavapipe
+// reads a storage buffer at a per-invocation index one lane at a time through the stack, 3 to 4 times
+// slower than the same reads as imageLoad (a 640x480 TV-L1 dual step: 17.6 against 4.1 ms); on a GPU both
+// are plain loads. Every Buffer can be bound either way (Buffer::texel_view).
+// Specialization constants: ids 0, 1, 2 are the workgroup size (layout(local_size_x_id = 0,
+// local_size_y_id = 1, local_size_z_id = 2) in;), ids 3... are the kernel's own (spec values below, in
+// order, as 32-bit words).
 #include <array>
 #include <bit>
 #include <cstdint>
@@ -30,6 +35,11 @@ struct KernelDesc {
   std::vector<SpecValue> spec{};  // constant_id 3, 4, ...
 };
 
+// The set-0 bindings of a compute shader's SPIR-V: per binding, eUndefined for a storage buffer or the
+// format of a storage texel buffer (imageBuffer with r32f, rg32f, rgba32f, r32ui or r32i). Throws on
+// other descriptor kinds, other sets and texel formats outside that list.
+std::vector<vk::Format> shader_bindings(const ShaderCode& code);
+
 class Kernel {
  public:
   Kernel() = default;
@@ -41,6 +51,10 @@ class Kernel {
   vk::PipelineLayout layout() const { return *layout_; }
   vk::DescriptorSetLayout set_layout() const { return *set_layout_; }
   uint32_t buffers() const { return buffers_; }
+  // eUndefined for a storage-buffer binding, else the texel buffer's format (from the shader).
+  vk::Format texel_format(uint32_t binding) const {
+    return binding < texel_.size() ? texel_[binding] : vk::Format::eUndefined;
+  }
   uint32_t push_bytes() const { return push_bytes_; }
   const std::array<uint32_t, 3>& local_size() const { return local_size_; }
   const char* name() const { return name_; }
@@ -52,6 +66,7 @@ class Kernel {
   vk::raii::ShaderModule module_{nullptr};
   vk::raii::Pipeline pipeline_{nullptr};
   uint32_t buffers_ = 0;
+  std::vector<vk::Format> texel_;
   uint32_t push_bytes_ = 0;
   std::array<uint32_t, 3> local_size_{1, 1, 1};
   const char* name_ = "";

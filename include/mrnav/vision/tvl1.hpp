@@ -60,7 +60,7 @@ struct Tvl1CountPush {
   int32_t count;
 };
 static_assert(sizeof(Tvl1CountPush) == 4);
-// tvl1_upsample.comp has the layout of ImageOps' ResamplePush.
+// tvl1_upsample_flow.comp and tvl1_upsample_dual.comp have the layout of ImageOps' ResamplePush.
 
 // Where an indirect dispatch reads its group counts (a VkDispatchIndirectCommand in `args` at
 // `offset` bytes), for the inner iterations gated by the stopping rule.
