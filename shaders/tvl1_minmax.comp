@@ -10,8 +10,8 @@
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kFinal = false;
 
-layout(set = 0, binding = 0) readonly buffer A { float a[]; };
-layout(set = 0, binding = 1) readonly buffer B { float b[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer a;  // texel buffers (gpu/kernel.hpp)
+layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer b;
 layout(set = 0, binding = 2) buffer Partials { float partials[]; };
 layout(set = 0, binding = 3) writeonly buffer Stats { float stats[]; };
 layout(push_constant) uniform Push {
@@ -33,8 +33,9 @@ void main() {
   } else {
     const int stride = int(gl_NumWorkGroups.x * kInvocations);
     for (int k = int(gl_GlobalInvocationID.x); k < pc.count; k += stride) {
-      lo = min(lo, min(a[k], b[k]));
-      hi = max(hi, max(a[k], b[k]));
+      const float ak = imageLoad(a, k).x, bk = imageLoad(b, k).x;
+      lo = min(lo, min(ak, bk));
+      hi = max(hi, max(ak, bk));
     }
   }
   s_lo[l] = lo;

@@ -13,9 +13,11 @@
 // CPU reference: vision::ref::tvl1_primal and tvl1_dual in the loop of vision::ref::tvl1_flow.
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
-layout(set = 0, binding = 0) buffer U { vec2 u[]; };
-layout(set = 0, binding = 1) buffer P { vec4 p[]; };
-layout(set = 0, binding = 2) readonly buffer Terms { vec4 terms[]; };
+// u, p, terms: texel buffers (imageBuffer, gpu/kernel.hpp); u and p coherent: written and read by
+// different invocations of the workgroup between barriers.
+layout(set = 0, binding = 0, rg32f) uniform coherent restrict imageBuffer u;
+layout(set = 0, binding = 1, rgba32f) uniform coherent restrict imageBuffer p;
+layout(set = 0, binding = 2, rgba32f) uniform readonly restrict imageBuffer terms;
 layout(set = 0, binding = 3) buffer Counters { uint counters[]; };
 layout(push_constant) uniform Push {
   int width;
@@ -44,16 +46,16 @@ void main() {
     for (int y = lq.y; y < h; y += sy)
     for (int x = lq.x; x < w; x += sx) {
       const int i = y * w + x;
-      const vec4 pi = p[i];
+      const vec4 pi = imageLoad(p, i);
       vec2 div = vec2(0.0);
       if (x < w - 1) div += pi.xz;
-      if (x > 0) div -= p[i - 1].xz;
+      if (x > 0) div -= imageLoad(p, i - 1).xz;
       if (y < h - 1) div += pi.yw;
-      if (y > 0) div -= p[i - w].yw;
-      const vec4 t = terms[i];
+      if (y > 0) div -= imageLoad(p, i - w).yw;
+      const vec4 t = imageLoad(terms, i);
       const vec2 g = t.xy;
       const float g2 = g.x * g.x + g.y * g.y;
-      const vec2 a = u[i];
+      const vec2 a = imageLoad(u, i).xy;
       const float rho = t.z + g.x * a.x + g.y * a.y;
       vec2 d = vec2(0.0);
       if (rho < -pc.lt * g2) {
@@ -64,25 +66,25 @@ void main() {
         d = (-rho / g2) * g;
       }
       const vec2 b = a + d + pc.theta * div;
-      u[i] = b;
+      imageStore(u, i, vec4(b, 0.0, 0.0));
       change += (b.x - a.x) * (b.x - a.x) + (b.y - a.y) * (b.y - a.y);
     }
     // u written above, read at neighbouring pixels (other invocations) below
-    memoryBarrierBuffer();
+    memoryBarrierImage();
     barrier();
     for (int y = lq.y; y < h; y += sy)
     for (int x = lq.x; x < w; x += sx) {
       const int i = y * w + x;
-      const vec2 a = u[i];
+      const vec2 a = imageLoad(u, i).xy;
       vec2 dx = vec2(0.0), dy = vec2(0.0);
-      if (x < w - 1) dx = u[i + 1] - a;
-      if (y < h - 1) dy = u[i + w] - a;
+      if (x < w - 1) dx = imageLoad(u, i + 1).xy - a;
+      if (y < h - 1) dy = imageLoad(u, i + w).xy - a;
       const float n1 = 1.0 + pc.taut * sqrt(dx.x * dx.x + dy.x * dy.x);
       const float n2 = 1.0 + pc.taut * sqrt(dx.y * dx.y + dy.y * dy.y);
-      p[i] = (p[i] + pc.taut * vec4(dx.x, dy.x, dx.y, dy.y)) / vec4(n1, n1, n2, n2);
+      imageStore(p, i, (imageLoad(p, i) + pc.taut * vec4(dx.x, dy.x, dx.y, dy.y)) / vec4(n1, n1, n2, n2));
     }
     // p written above, read at neighbouring pixels by the next primal half
-    memoryBarrierBuffer();
+    memoryBarrierImage();
     barrier();
     if (pc.check_every > 0 && it % pc.check_every == 0) {  // uniform
       s_sum[l] = change;

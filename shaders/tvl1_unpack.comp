@@ -4,9 +4,9 @@
 // CPU reference: a copy (tests compare it exactly).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
-layout(set = 0, binding = 0) readonly buffer Src { vec2 src[]; };
-layout(set = 0, binding = 1) writeonly buffer U { float u[]; };
-layout(set = 0, binding = 2) writeonly buffer V { float v[]; };
+layout(set = 0, binding = 0, rg32f) uniform readonly restrict imageBuffer src;  // texel buffers (gpu/kernel.hpp)
+layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer u;
+layout(set = 0, binding = 2, r32f) uniform writeonly restrict imageBuffer v;
 layout(push_constant) uniform Push {
   int count;
 } pc;
@@ -14,7 +14,7 @@ layout(push_constant) uniform Push {
 void main() {
   const int i = int(gl_GlobalInvocationID.x);
   if (i >= pc.count) return;
-  const vec2 f = src[i];
-  u[i] = f.x;
-  v[i] = f.y;
+  const vec2 f = imageLoad(src, i).xy;
+  imageStore(u, i, vec4(f.x));
+  imageStore(v, i, vec4(f.y));
 }
