@@ -9,12 +9,13 @@
 // near, the column reports the inverse-variance weighted mean over that surface (points nearer than
 // kCluster Z_k): vec4(1 / mean rho, mean robot x, y, z), or zeros when fewer than kSupport points exist.
 // CPU reference: ego::ref::column_depth.
+// Per-pixel arrays are texel buffers (imageBuffer, gpu/kernel.hpp).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kDistorted = false;
 layout(constant_id = 4) const int kSupport = 3;  // at most 8
 
-layout(set = 0, binding = 0) readonly buffer State { vec4 state[]; };
-layout(set = 0, binding = 1) readonly buffer Normalized { vec2 nmap[]; };
+layout(set = 0, binding = 0, rgba32f) uniform readonly restrict imageBuffer state;
+layout(set = 0, binding = 1, rg32f) uniform readonly restrict imageBuffer nmap;
 layout(set = 0, binding = 2) writeonly buffer Columns { vec4 columns[]; };
 layout(push_constant) uniform Push {
   vec4 kf;
@@ -36,7 +37,7 @@ const float kCluster = 1.25;
 
 // The robot-frame point of pixel (x, y) when it is a confident in-band point.
 bool in_band(int x, int y, out vec4 st, out vec3 pr) {
-  st = state[y * pc.width + x];
+  st = imageLoad(state, y * pc.width + x);
   if (st.z < pc.min_count || !(st.x > pc.rho_min) || st.y > pc.rel_sigma * pc.rel_sigma * st.x * st.x) return false;
   const vec3 p_cam = vec3(normalized_at(x, y, pc.width, pc.kf, kDistorted), 1.0) / st.x;
   pr = vec3(dot(pc.r0.xyz, p_cam), dot(pc.r1.xyz, p_cam), dot(pc.r2.xyz, p_cam)) + vec3(pc.r0.w, pc.r1.w, pc.r2.w);

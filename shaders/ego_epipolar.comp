@@ -14,9 +14,9 @@
 layout(local_size_x = 64) in;
 layout(constant_id = 3) const bool kDistorted = false;
 
-layout(set = 0, binding = 0) readonly buffer FlowU { float fu[]; };
-layout(set = 0, binding = 1) readonly buffer FlowV { float fv[]; };
-layout(set = 0, binding = 2) readonly buffer Normalized { vec2 nmap[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer fu;
+layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer fv;
+layout(set = 0, binding = 2, rg32f) uniform readonly restrict imageBuffer nmap;
 layout(set = 0, binding = 3) writeonly buffer Partials { vec4 partials[]; };
 layout(push_constant) uniform Push {
   MRNAV_EGO_PUSH_FIELDS;
@@ -55,7 +55,7 @@ void main() {
   for (uint j = gl_GlobalInvocationID.x; j < n_samples; j += stride) {
     const int x = int(j % uint(sw)) * step, y = int(j / uint(sw)) * step;
     const uint i = uint(y * w + x);
-    const float u = fu[i], v = fv[i];
+    const float u = imageLoad(fu, int(i)).x, v = imageLoad(fv, int(i)).x;
     if (!known(u) || !known(v)) continue;
     const vec3 ra = vec3(normalized_at(x, y, w, pc.kf, kDistorted), 1.0);
     const vec3 rb = vec3(undistort(vec2(float(x) + u, float(y) + v)), 1.0);

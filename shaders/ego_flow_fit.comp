@@ -11,10 +11,10 @@
 layout(local_size_x = 64) in;
 layout(constant_id = 3) const bool kDistorted = false;
 
-layout(set = 0, binding = 0) readonly buffer FlowU { float fu[]; };
-layout(set = 0, binding = 1) readonly buffer FlowV { float fv[]; };
-layout(set = 0, binding = 2) readonly buffer Rho { float rho[]; };
-layout(set = 0, binding = 3) readonly buffer Normalized { vec2 nmap[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer fu;
+layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer fv;
+layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer rho;
+layout(set = 0, binding = 3, rg32f) uniform readonly restrict imageBuffer nmap;
 layout(set = 0, binding = 4) writeonly buffer Partials { vec4 partials[]; };
 layout(push_constant) uniform Push {
   MRNAV_EGO_PUSH_FIELDS;  // mode: robust kind; p.x: robust threshold, p.y: histogram scale s0 (pixels), p.z: stride
@@ -35,10 +35,10 @@ void main() {
   for (uint j = gl_GlobalInvocationID.x; j < n_samples; j += stride) {
     const int x = int(j % uint(sw)) * step, y = int(j / uint(sw)) * step;
     const uint i = uint(y * w + x);
-    const float u = fu[i], v = fv[i];
+    const float u = imageLoad(fu, int(i)).x, v = imageLoad(fv, int(i)).x;
     if (!known(u) || !known(v)) continue;
     const vec2 n = normalized_at(x, y, w, pc.kf, kDistorted);
-    const float r_inv = rho[i];
+    const float r_inv = imageLoad(rho, int(i)).x;
     vec3 X;
     if (!ego_transfer(n, r_inv, pc.m0, pc.m1, pc.m2, X)) continue;
     const vec2 e = ego_pixel(X.xy / X.z, pc.kf, pc.kd, pc.k3, kDistorted) - (vec2(float(x), float(y)) + vec2(u, v));

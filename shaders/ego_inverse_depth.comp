@@ -12,15 +12,16 @@
 // Motion in M: [R^T | R^T t] with exact rotational subtraction, [I | t] with the linear one.
 // p = (sigma_flow^2 (<= 0: no measurement this frame, the prior is kept), a_min^2, chi2_gate, -).
 // CPU reference: ego::ref::inverse_depth_update.
+// Per-pixel arrays are texel buffers (imageBuffer, gpu/kernel.hpp).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kDistorted = false;
 
-layout(set = 0, binding = 0) readonly buffer TransU { float tu[]; };
-layout(set = 0, binding = 1) readonly buffer TransV { float tv[]; };
-layout(set = 0, binding = 2) readonly buffer Normalized { vec2 nmap[]; };
-layout(set = 0, binding = 3) readonly buffer Prior { vec4 prior[]; };
-layout(set = 0, binding = 4) writeonly buffer Fused { vec4 fused[]; };
-layout(set = 0, binding = 5) writeonly buffer Measured { vec2 measured[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer tu;
+layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer tv;
+layout(set = 0, binding = 2, rg32f) uniform readonly restrict imageBuffer nmap;
+layout(set = 0, binding = 3, rgba32f) uniform readonly restrict imageBuffer prior;
+layout(set = 0, binding = 4, rgba32f) uniform writeonly restrict imageBuffer fused;
+layout(set = 0, binding = 5, rg32f) uniform writeonly restrict imageBuffer measured;
 layout(push_constant) uniform Push {
   MRNAV_EGO_PUSH_FIELDS;
 } pc;
@@ -43,7 +44,7 @@ vec2 transfer_derivative(vec3 X, vec3 s, out vec2 a) {
 vec2 measure(int x, int y, int i) {
   const float sigma2 = pc.p.x;
   if (sigma2 <= 0.0) return vec2(0.0, -1.0);
-  const float ux = tu[i], uy = tv[i];
+  const float ux = imageLoad(tu, i).x, uy = imageLoad(tv, i).x;
   if (!known(ux) || !known(uy)) return vec2(0.0, -1.0);
   const vec2 n = normalized_at(x, y, pc.width, pc.kf, kDistorted);
   const vec3 s = vec3(pc.m0.w, pc.m1.w, pc.m2.w);
@@ -68,8 +69,8 @@ void main() {
   if (px.x >= pc.width || px.y >= pc.height) return;
   const int i = px.y * pc.width + px.x;
   const vec2 m = measure(px.x, px.y, i);
-  measured[i] = m;
-  const vec4 pr = prior[i];  // rho, variance, count, outliers; count 0 = no prior
+  imageStore(measured, i, vec4(m, 0.0, 0.0));
+  const vec4 pr = imageLoad(prior, i);  // rho, variance, count, outliers; count 0 = no prior
   vec4 st = pr;
   if (m.y > 0.0) {
     if (pr.z <= 0.0) {
@@ -83,5 +84,5 @@ void main() {
       }
     }
   }
-  fused[i] = st;
+  imageStore(fused, i, st);
 }

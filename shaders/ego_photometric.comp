@@ -1,5 +1,6 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
+#define MRNAV_LOAD(BUF, I) imageLoad(BUF, I).x
 #include "image.glsl"
 #include "ego.glsl"
 #include "ego_reduce.glsl"
@@ -13,14 +14,15 @@
 // Pixels that land outside B are skipped. kEsm = false uses grad I_A alone (one sample of B per pixel
 // instead of five). p.z: pixel stride (1: every pixel; 2: every other row and column). CPU reference:
 // ego::ref::photometric_sums.
+// Per-pixel arrays are texel buffers (imageBuffer, gpu/kernel.hpp).
 layout(local_size_x = 64) in;
 layout(constant_id = 3) const bool kDistorted = false;
 layout(constant_id = 4) const bool kEsm = true;
 
-layout(set = 0, binding = 0) readonly buffer ImageA { float ia[]; };
-layout(set = 0, binding = 1) readonly buffer ImageB { float ib[]; };
-layout(set = 0, binding = 2) readonly buffer Rho { float rho[]; };
-layout(set = 0, binding = 3) readonly buffer Normalized { vec2 nmap[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer ia;
+layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer ib;
+layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer rho;
+layout(set = 0, binding = 3, rg32f) uniform readonly restrict imageBuffer nmap;
 layout(set = 0, binding = 4) writeonly buffer Partials { vec4 partials[]; };
 layout(push_constant) uniform Push {
   MRNAV_EGO_PUSH_FIELDS;  // mode: robust kind; p.x: robust threshold, p.y: histogram scale s0 (grey levels), p.z: stride
@@ -41,14 +43,14 @@ void main() {
     const int x = int(j % uint(sw)) * step, y = int(j / uint(sw)) * step;
     const uint i = uint(y * w + x);
     const vec2 n = normalized_at(x, y, w, pc.kf, kDistorted);
-    const float r_inv = rho[i];
+    const float r_inv = imageLoad(rho, int(i)).x;
     vec3 X;
     if (!ego_transfer(n, r_inv, pc.m0, pc.m1, pc.m2, X)) continue;
     const vec2 q = ego_pixel(X.xy / X.z, pc.kf, pc.kd, pc.k3, kDistorted);
     if (!(q.x >= 0.0 && q.y >= 0.0 && q.x <= float(w - 1) && q.y <= float(h - 1))) continue;
     const float ib_q = img_b_bilinear(q.x, q.y, w, h);
     const int xl = max(x - 1, 0), xr = min(x + 1, w - 1), yu = max(y - 1, 0), yd = min(y + 1, h - 1);
-    const vec2 ga = 0.5 * vec2(ia[y * w + xr] - ia[y * w + xl], ia[yd * w + x] - ia[yu * w + x]);
+    const vec2 ga = 0.5 * vec2(imageLoad(ia, y * w + xr).x - imageLoad(ia, y * w + xl).x, imageLoad(ia, yd * w + x).x - imageLoad(ia, yu * w + x).x);
     vec2 g = ga;
     if (kEsm) {
       const vec2 gb = 0.5 * vec2(img_b_bilinear(q.x + 1.0, q.y, w, h) - img_b_bilinear(q.x - 1.0, q.y, w, h),
@@ -61,7 +63,7 @@ void main() {
     vec4 ja;
     vec2 jb;
     ego_row(n, hn, r_inv, ja, jb);
-    const float r = ib_q - ia[i];
+    const float r = ib_q - imageLoad(ia, int(i)).x;
     const float wt = ego_weight(abs(r), pc.mode, pc.p.x);
     ego_accumulate(s0, s1, s2, s3, s4, s5, s6, ja, jb, r, wt);
     s6.w += wt * r * r;

@@ -13,14 +13,15 @@
 // count >= basis_min_count), else the static basis (learned or prior).
 // Push: the motion A -> B as M = [R^T | R^T t] (ego.glsl); p = (q_rel, q_abs, basis_rel_sigma,
 // basis_min_count). CPU reference: ego::ref::propagate.
+// Per-pixel arrays are texel buffers (imageBuffer, gpu/kernel.hpp).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kDistorted = false;
 
-layout(set = 0, binding = 0) readonly buffer State { vec4 state[]; };
-layout(set = 0, binding = 1) readonly buffer Normalized { vec2 nmap[]; };
-layout(set = 0, binding = 2) readonly buffer StaticBasis { float static_basis[]; };
-layout(set = 0, binding = 3) writeonly buffer Prior { vec4 prior[]; };
-layout(set = 0, binding = 4) writeonly buffer Basis { float basis[]; };
+layout(set = 0, binding = 0, rgba32f) uniform readonly restrict imageBuffer state;
+layout(set = 0, binding = 1, rg32f) uniform readonly restrict imageBuffer nmap;
+layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer static_basis;
+layout(set = 0, binding = 3, rgba32f) uniform writeonly restrict imageBuffer prior;
+layout(set = 0, binding = 4, r32f) uniform writeonly restrict imageBuffer basis;
 layout(push_constant) uniform Push {
   MRNAV_EGO_PUSH_FIELDS;
 } pc;
@@ -37,13 +38,13 @@ vec2 normalized_sub(vec2 p) {
   const ivec2 p0 = clamp(ivec2(floor(p)), ivec2(0), ivec2(w - 1, h - 1));
   const ivec2 p1 = min(p0 + 1, ivec2(w - 1, h - 1));
   const vec2 t = clamp(p - vec2(p0), 0.0, 1.0);
-  return mix(mix(nmap[p0.y * w + p0.x], nmap[p0.y * w + p1.x], t.x), mix(nmap[p1.y * w + p0.x], nmap[p1.y * w + p1.x], t.x), t.y);
+  return mix(mix(imageLoad(nmap, p0.y * w + p0.x).xy, imageLoad(nmap, p0.y * w + p1.x).xy, t.x), mix(imageLoad(nmap, p1.y * w + p0.x).xy, imageLoad(nmap, p1.y * w + p1.x).xy, t.x), t.y);
 }
 
 // The blended state of A at subpixel p; z = 0 (count) when no neighbour has an estimate. (Written
 // without arrays: a dynamically indexed array would live in scratch memory on CPU devices.)
 vec4 neighbour(ivec2 q) {
-  return q.x >= 0 && q.y >= 0 && q.x < pc.width && q.y < pc.height ? state[q.y * pc.width + q.x] : vec4(0.0);
+  return q.x >= 0 && q.y >= 0 && q.x < pc.width && q.y < pc.height ? imageLoad(state, q.y * pc.width + q.x) : vec4(0.0);
 }
 
 vec4 sample_state(vec2 p) {
@@ -80,7 +81,7 @@ void main() {
   // R = M^T, t = R s.
   const mat3 mt = mat3(pc.m0.xyz, pc.m1.xyz, pc.m2.xyz);  // columns = rows of M: this is M^T = R
   const vec3 t = mt * vec3(pc.m0.w, pc.m1.w, pc.m2.w);
-  vec4 src = state[i];
+  vec4 src = imageLoad(state, i);
   float rho_b = max(src.z > 0.0 ? src.x : 0.0, 0.0);
   vec4 out_state = vec4(0.0);
   for (int round = 0; round < kRounds; ++round) {
@@ -97,9 +98,9 @@ void main() {
     rho_b = max(src.x / X.z, 0.0);
     out_state = vec4(src.x / X.z, jac * jac * src.y * (1.0 + pc.p.x) + pc.p.y, src.zw);
   }
-  float b = static_basis[i];
+  float b = imageLoad(static_basis, i).x;
   if (out_state.z >= pc.p.w && out_state.x > 0.0 && out_state.y <= pc.p.z * pc.p.z * out_state.x * out_state.x)
     b = out_state.x;
-  prior[i] = out_state;
-  basis[i] = b;
+  imageStore(prior, i, out_state);
+  imageStore(basis, i, vec4(b));
 }

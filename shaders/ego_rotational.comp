@@ -6,15 +6,16 @@
 // linear sum of weighted rotational bases, sum_k omega_k B_k(x), equals to first order; kExact = false
 // uses that linear sum (omega in p.xyz). Unknown flow stays unknown (NaN).
 // CPU reference: ego::ref::rotational_subtraction.
+// Per-pixel arrays are texel buffers (imageBuffer, gpu/kernel.hpp).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kDistorted = false;
 layout(constant_id = 4) const bool kExact = true;
 
-layout(set = 0, binding = 0) readonly buffer FlowU { float fu[]; };
-layout(set = 0, binding = 1) readonly buffer FlowV { float fv[]; };
-layout(set = 0, binding = 2) readonly buffer Normalized { vec2 nmap[]; };
-layout(set = 0, binding = 3) writeonly buffer TransU { float tu[]; };
-layout(set = 0, binding = 4) writeonly buffer TransV { float tv[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer fu;
+layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer fv;
+layout(set = 0, binding = 2, rg32f) uniform readonly restrict imageBuffer nmap;
+layout(set = 0, binding = 3, r32f) uniform writeonly restrict imageBuffer tu;
+layout(set = 0, binding = 4, r32f) uniform writeonly restrict imageBuffer tv;
 layout(push_constant) uniform Push {
   MRNAV_EGO_PUSH_FIELDS;  // p.xyz: omega (linear mode)
 } pc;
@@ -28,10 +29,10 @@ void main() {
   const int w = pc.width, h = pc.height;
   if (px.x >= w || px.y >= h) return;
   const int i = px.y * w + px.x;
-  const float u = fu[i], v = fv[i];
+  const float u = imageLoad(fu, i).x, v = imageLoad(fv, i).x;
   if (!known(u) || !known(v)) {
-    tu[i] = uintBitsToFloat(0x7fc00000u);
-    tv[i] = uintBitsToFloat(0x7fc00000u);
+    imageStore(tu, i, vec4(uintBitsToFloat(0x7fc00000u)));
+    imageStore(tv, i, vec4(uintBitsToFloat(0x7fc00000u)));
     return;
   }
   const vec2 n = normalized_at(px.x, px.y, w, pc.kf, kDistorted);
@@ -39,8 +40,8 @@ void main() {
   if (kExact) {
     vec3 X;
     if (!ego_transfer(n, 0.0, pc.m0, pc.m1, pc.m2, X)) {
-      tu[i] = uintBitsToFloat(0x7fc00000u);
-      tv[i] = uintBitsToFloat(0x7fc00000u);
+      imageStore(tu, i, vec4(uintBitsToFloat(0x7fc00000u)));
+      imageStore(tv, i, vec4(uintBitsToFloat(0x7fc00000u)));
       return;
     }
     rot = ego_pixel(X.xy / X.z, pc.kf, pc.kd, pc.k3, kDistorted) - vec2(px);
@@ -53,6 +54,6 @@ void main() {
     ego_row(n, j1, 0.0, a1, b1);
     rot = vec2(dot(vec3(a0.w, b0), pc.p.xyz), dot(vec3(a1.w, b1), pc.p.xyz));
   }
-  tu[i] = u - rot.x;
-  tv[i] = v - rot.y;
+  imageStore(tu, i, vec4(u - rot.x));
+  imageStore(tv, i, vec4(v - rot.y));
 }

@@ -6,11 +6,12 @@
 // bucket (2N fine bins: A = fine / 2, B = ((fine + 1) mod 2N) / 2), optional bias window on the edge
 // orientation. Output per pixel: label word (bits 0-7 A, 8-15 B, 0xFF = none) and (gx, gy).
 // CPU reference: match::ref::flf_pixels.
+// Per-pixel arrays are texel buffers (imageBuffer, gpu/kernel.hpp).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
-layout(set = 0, binding = 0) readonly buffer Src { float src[]; };
-layout(set = 0, binding = 1) writeonly buffer Label { uint label[]; };
-layout(set = 0, binding = 2) writeonly buffer Grad { vec2 grad[]; };
+layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;
+layout(set = 0, binding = 1, r32ui) uniform writeonly restrict uimageBuffer label;
+layout(set = 0, binding = 2, rg32f) uniform writeonly restrict imageBuffer grad;
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -28,7 +29,7 @@ layout(push_constant) uniform Push {
   vec4 bias_s2;
 } pc;
 
-float at(int x, int y) { return src[clamp(y, 0, pc.height - 1) * pc.width + clamp(x, 0, pc.width - 1)]; }
+float at(int x, int y) { return imageLoad(src, clamp(y, 0, pc.height - 1) * pc.width + clamp(x, 0, pc.width - 1)).x; }
 
 void main() {
   const ivec2 p = ivec2(gl_GlobalInvocationID.xy);
@@ -42,7 +43,7 @@ void main() {
   const float gy = ((a02 + 2.0 * a12 + a22) - (a00 + 2.0 * a10 + a20)) * 0.125;
   const float m2 = gx * gx + gy * gy;
   const int i = y * pc.width + x;
-  grad[i] = vec2(gx, gy);
+  imageStore(grad, i, vec4(vec2(gx, gy), 0.0, 0.0));
 
   uint word = 0xFFFFu;
   bool keep = m2 >= pc.mag_thresh_sq && m2 > 0.0;
@@ -60,5 +61,5 @@ void main() {
     const uint b = pc.overlap != 0 ? uint(((fine + 1) % pc.n_fine) >> 1) : 0xFFu;
     word = a | (b << 8);
   }
-  label[i] = word;
+  imageStore(label, i, uvec4(word));
 }

@@ -50,9 +50,10 @@ vec2 ego_pixel(vec2 n, vec4 kf, vec4 kd, float k3, bool distorted) {
 }
 
 // Normalised coordinates of pixel (x, y): from the undistortion map when distorted, else analytic.
+// MAP: the normalised-coordinate map of a distorted camera, an rg32f texel buffer.
 #define MRNAV_EGO_NORMALIZED(NAME, MAP)                                                   \
   vec2 NAME(int x, int y, int w, vec4 kf, bool distorted) {                               \
-    if (distorted) return MAP[y * w + x];                                                 \
+    if (distorted) return imageLoad(MAP, y * w + x).xy;                                   \
     return (vec2(float(x), float(y)) - kf.zw) / kf.xy;                                    \
   }
 
