@@ -111,6 +111,32 @@ TEST_F(Core, KernelRejectsTooFewBindingsForItsShader) {
                Error);
 }
 
+TEST_F(Core, TexelBindingsTakeWholeBuffersAndReadWhatWasWritten) {
+  // gradient.comp: three r32f texel buffers. A 4x1 ramp in, central differences out.
+  gpu::Kernel k(ctx(), gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8});
+  EXPECT_EQ(k.texel_format(0), vk::Format::eR32Sfloat);
+  Buffer src(ctx(), 16), gx(ctx(), 16), gy(ctx(), 16);
+  const float ramp[4] = {0.0f, 1.0f, 4.0f, 9.0f};
+  gpu::upload(ctx(), src, ramp, sizeof(ramp));
+  const int32_t size[2] = {4, 1};
+  ctx().submit_and_wait([&](gpu::CommandList& cmd) {
+    cmd.dispatch(k, {src, gx, gy}, gpu::CommandList::cover(k, 4, 1), size, sizeof(size));
+    // gx, gy written by the kernel, read by the CPU after the fence
+    cmd.barrier(gpu::Hazard::ComputeToHost);
+  });
+  float out[4];
+  gpu::download(ctx(), gx, out, sizeof(out));
+  EXPECT_FLOAT_EQ(out[0], 0.5f);  // one-sided half difference at the border
+  EXPECT_FLOAT_EQ(out[1], 2.0f);
+  EXPECT_FLOAT_EQ(out[2], 4.0f);
+  EXPECT_FLOAT_EQ(out[3], 2.5f);
+  // A texel binding views the whole buffer: a sub-range is refused.
+  EXPECT_THROW(ctx().submit_and_wait([&](gpu::CommandList& cmd) {
+    cmd.dispatch(k, {gpu::BufferRef(src, 0, 8), gx, gy}, gpu::CommandList::cover(k, 2, 1), size, sizeof(size));
+  }),
+               Error);
+}
+
 TEST_F(Core, KernelRejectsAnOversizedWorkgroup) {
   EXPECT_THROW(gpu::Kernel(ctx(), gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8,
                                                   .local_size = {4096, 4096, 1}}),
