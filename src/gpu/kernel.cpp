@@ -11,11 +11,13 @@ std::vector<vk::Format> shader_bindings(const ShaderCode& code) {
   // SPIR-V: a 5-word header, then instructions whose first word is (word count << 16) | opcode.
   constexpr uint32_t kOpTypeImage = 25, kOpTypePointer = 32, kOpVariable = 59, kOpDecorate = 71;
   constexpr uint32_t kDecorationBinding = 33, kDecorationDescriptorSet = 34;
-  constexpr uint32_t kDimBuffer = 5;
+  constexpr uint32_t kOpTypeSampler = 26, kOpTypeSampledImage = 27;
+  constexpr uint32_t kDimBuffer = 5, kStorageImage = 2;  // OpTypeImage "Sampled" operand 2: read/write
+  constexpr uint32_t kStorageClassStorageBuffer = 12, kStorageClassUniformConstant = 0;
   struct Id {
     uint32_t op = 0;
     uint32_t type = 0;  // pointee (OpTypePointer) or pointer type (OpVariable)
-    uint32_t dim = 0, format = 0;
+    uint32_t dim = 0, format = 0, sampled = 0, storage_class = 0;
     int binding = -1, set = 0;
   };
   const uint32_t* w = code.words;
@@ -32,13 +34,16 @@ std::vector<vk::Format> shader_bindings(const ShaderCode& code) {
     const uint32_t* a = w + i + 1;
     if (op == kOpTypeImage && count >= 9) {
       Id& t = at(a[0]);
-      t = {.op = op, .dim = a[2], .format = a[7]};
+      t = {.op = op, .dim = a[2], .format = a[7], .sampled = a[6]};
+    } else if ((op == kOpTypeSampler || op == kOpTypeSampledImage) && count >= 2) {
+      at(a[0]).op = op;
     } else if (op == kOpTypePointer && count >= 4) {
       at(a[0]).op = op;
       at(a[0]).type = a[2];
     } else if (op == kOpVariable && count >= 4) {
       at(a[1]).op = op;
       at(a[1]).type = a[0];
+      at(a[1]).storage_class = a[2];
     } else if (op == kOpDecorate && count >= 4) {
       if (a[1] == kDecorationBinding) at(a[0]).binding = int(a[2]);
       if (a[1] == kDecorationDescriptorSet) at(a[0]).set = int(a[2]);
@@ -51,9 +56,10 @@ std::vector<vk::Format> shader_bindings(const ShaderCode& code) {
     if (v.set != 0) throw Error(fmt::format("shader {}: binding {} is in set {}, kernels use set 0", code.name, v.binding, v.set));
     const Id& pointee = at(at(v.type).type);
     vk::Format f = vk::Format::eUndefined;
-    if (pointee.op == kOpTypeImage) {
-      if (pointee.dim != kDimBuffer)
-        throw Error(fmt::format("shader {}: binding {} is an image, kernels bind buffers", code.name, v.binding));
+    if (v.storage_class == kStorageClassUniformConstant) {
+      if (pointee.op != kOpTypeImage || pointee.dim != kDimBuffer || pointee.sampled != kStorageImage)
+        throw Error(fmt::format("shader {}: binding {} is a sampler or image, kernels bind storage (texel) buffers",
+                                code.name, v.binding));
       switch (pointee.format) {  // SPIR-V ImageFormat
         case 1: f = vk::Format::eR32G32B32A32Sfloat; break;
         case 3: f = vk::Format::eR32Sfloat; break;
@@ -64,6 +70,9 @@ std::vector<vk::Format> shader_bindings(const ShaderCode& code) {
           throw Error(fmt::format("shader {}: binding {} has texel format {} (SPIR-V ImageFormat)", code.name,
                                   v.binding, pointee.format));
       }
+    } else if (v.storage_class != kStorageClassStorageBuffer) {
+      throw Error(fmt::format("shader {}: binding {} is not a storage buffer (storage class {})", code.name, v.binding,
+                              v.storage_class));
     }
     if (out.size() <= size_t(v.binding)) out.resize(size_t(v.binding) + 1, vk::Format::eUndefined);
     out[size_t(v.binding)] = f;

@@ -37,7 +37,8 @@ struct KernelDesc {
 
 // The set-0 bindings of a compute shader's SPIR-V: per binding, eUndefined for a storage buffer or the
 // format of a storage texel buffer (imageBuffer with r32f, rg32f, rgba32f, r32ui or r32i). Throws on
-// other descriptor kinds, other sets and texel formats outside that list.
+// other descriptor kinds (uniform buffers, samplers, sampled or 2D images), other sets and texel formats
+// outside that list.
 std::vector<vk::Format> shader_bindings(const ShaderCode& code);
 
 class Kernel {
