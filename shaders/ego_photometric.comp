@@ -1,6 +1,5 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-#define MRNAV_LOAD(BUF, I) imageLoad(BUF, I).x
 #include "image.glsl"
 #include "ego.glsl"
 #include "ego_reduce.glsl"

@@ -1,6 +1,5 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-#define MRNAV_LOAD(BUF, I) imageLoad(BUF, I).x
 #include "image.glsl"
 // Resampling for pyramids (any factor) and flow upsampling: dst(x, y) = gain * src(x * scale_x,
 // y * scale_y), bicubic (specialization constant 3 = 1) or bilinear, taps clamped to the image.

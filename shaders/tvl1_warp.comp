@@ -1,6 +1,5 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-#define TVL1_LOAD(BUF, I) imageLoad(BUF, I).x
 #include "tvl1_sample.glsl"
 // TV-L1 per-warp terms (IPOL tvl1flow_lib.c, start of each warp): warp I1 and its gradient by the current
 // flow u (bicubic, specialization constant 3 = 1, or bilinear; the taps computed once for the three) and

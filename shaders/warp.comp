@@ -1,6 +1,5 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-#define MRNAV_LOAD(BUF, I) imageLoad(BUF, I).x
 #include "image.glsl"
 // Backward warp of an image by a flow field: dst(x) = src(x + u(x)), bicubic (specialization constant 3
 // = 1) or bilinear, taps clamped to the image (IPOL's bicubic_interpolation_warp).

@@ -20,15 +20,10 @@ float cubic(float v0, float v1, float v2, float v3, float t) {
   return v1 + 0.5 * t * (v2 - v0 + t * (2.0 * v0 - 5.0 * v1 + 4.0 * v2 - v3 + t * (3.0 * (v1 - v2) + v3 - v0)));
 }
 
-// MRNAV_LOAD(BUF, I): element I of BUF; a storage buffer's by default, an includer with an r32f texel
-// buffer defines it as imageLoad(BUF, I).x first.
-#ifndef MRNAV_LOAD
-#define MRNAV_LOAD(BUF, I) BUF[I]
-#endif
-
+// BUF: an r32f texel buffer (imageBuffer) of a row-major w x h image.
 #define MRNAV_DEFINE_SAMPLERS(NAME, BUF)                                                        \
   float NAME##_at(int x, int y, int w, int h) {                                                 \
-    return MRNAV_LOAD(BUF, clamp_index(y, h) * w + clamp_index(x, w));                          \
+    return imageLoad(BUF, clamp_index(y, h) * w + clamp_index(x, w)).x;                         \
   }                                                                                             \
   float NAME##_bilinear(float x, float y, int w, int h) {                                       \
     x = clamp(x, -2.0, float(w) + 1.0);                                                         \

@@ -40,17 +40,16 @@ Taps sample_taps(bool bicubic, float x, float y, int w, int h, int stride) {
   return t;
 }
 
-// Scalar samples: TVL1_LOAD(BUF, I) is element I of BUF, defined by the includer (for an r32f texel
-// buffer: imageLoad(BUF, I).x).
+// Scalar samples of an r32f texel buffer.
 #define TVL1_ROW4(BUF, T, R)                                                                         \
-  vec4(TVL1_LOAD(BUF, R + T.col.x), TVL1_LOAD(BUF, R + T.col.y), TVL1_LOAD(BUF, R + T.col.z),        \
-       TVL1_LOAD(BUF, R + T.col.w))
+  vec4(imageLoad(BUF, R + T.col.x).x, imageLoad(BUF, R + T.col.y).x, imageLoad(BUF, R + T.col.z).x,  \
+       imageLoad(BUF, R + T.col.w).x)
 #define TVL1_BICUBIC(BUF, T)                                                                         \
   dot(T.wy, vec4(dot(T.wx, TVL1_ROW4(BUF, T, T.row.x)), dot(T.wx, TVL1_ROW4(BUF, T, T.row.y)),       \
                  dot(T.wx, TVL1_ROW4(BUF, T, T.row.z)), dot(T.wx, TVL1_ROW4(BUF, T, T.row.w))))
 #define TVL1_BILINEAR(BUF, T)                                                                        \
-  mix(mix(TVL1_LOAD(BUF, T.row.x + T.col.x), TVL1_LOAD(BUF, T.row.x + T.col.y), T.wx.y),             \
-      mix(TVL1_LOAD(BUF, T.row.y + T.col.x), TVL1_LOAD(BUF, T.row.y + T.col.y), T.wx.y), T.wy.y)
+  mix(mix(imageLoad(BUF, T.row.x + T.col.x).x, imageLoad(BUF, T.row.x + T.col.y).x, T.wx.y),         \
+      mix(imageLoad(BUF, T.row.y + T.col.x).x, imageLoad(BUF, T.row.y + T.col.y).x, T.wx.y), T.wy.y)
 #define TVL1_SAMPLE(BICUBIC, BUF, T) ((BICUBIC) ? TVL1_BICUBIC(BUF, T) : TVL1_BILINEAR(BUF, T))
 
 // Vector samples of a texel buffer of packed pixels (every channel of imageLoad at once).

@@ -7,8 +7,7 @@
 
 namespace mrnav::gpu {
 
-Buffer::Buffer(const Context& ctx, vk::DeviceSize bytes, MemoryUse use)
-    : bytes_(bytes), ctx_(&ctx), texel_views_(std::make_unique<TexelViews>()) {
+Buffer::Buffer(const Context& ctx, vk::DeviceSize bytes, MemoryUse use) : bytes_(bytes) {
   if (bytes == 0) throw Error("gpu::Buffer: zero-sized buffer");
   using U = vk::BufferUsageFlagBits;
   using M = vk::MemoryPropertyFlagBits;
@@ -41,32 +40,25 @@ Buffer::Buffer(const Context& ctx, vk::DeviceSize bytes, MemoryUse use)
   memory_ = vk::raii::DeviceMemory(ctx.device(), {.allocationSize = req.size, .memoryTypeIndex = type});
   buffer_.bindMemory(*memory_, 0);
   if (map) mapped_ = memory_.mapMemory(0, VK_WHOLE_SIZE);
+  for (size_t i = 0; i < kTexelFormatCount; ++i) {
+    const TexelFormat& t = kTexelFormats[i];
+    if (!ctx.has_storage_texel_format(t.format) || bytes < t.bytes || bytes / t.bytes > ctx.limits().maxTexelBufferElements)
+      continue;
+    views_[i] = vk::raii::BufferView(ctx.device(), {.buffer = *buffer_, .format = t.format, .offset = 0,
+                                                    .range = bytes - bytes % t.bytes});
+  }
 }
 
 vk::BufferView Buffer::texel_view(vk::Format format) const {
-  if (!texel_views_) throw Error("gpu::Buffer: texel view of an empty buffer");
-  std::lock_guard lock(texel_views_->mutex);
-  for (const auto& [f, v] : texel_views_->views)
-    if (f == format) return *v;
-  const vk::DeviceSize texel = texel_bytes(format);
-  if (bytes_ / texel > ctx_->limits().maxTexelBufferElements)
-    throw Error(fmt::format("gpu::Buffer: {} texels of {} exceed the device's {} per texel buffer", bytes_ / texel,
-                            vk::to_string(format), ctx_->limits().maxTexelBufferElements));
-  texel_views_->views.emplace_back(
-      format, vk::raii::BufferView(ctx_->device(), {.buffer = *buffer_, .format = format, .offset = 0,
-                                                    .range = bytes_ - bytes_ % texel}));
-  return *texel_views_->views.back().second;
-}
-
-vk::DeviceSize texel_bytes(vk::Format format) {
-  switch (format) {
-    case vk::Format::eR32Sfloat:
-    case vk::Format::eR32Uint:
-    case vk::Format::eR32Sint: return 4;
-    case vk::Format::eR32G32Sfloat: return 8;
-    case vk::Format::eR32G32B32A32Sfloat: return 16;
-    default: throw Error(fmt::format("gpu: texel buffers of {} are not supported", vk::to_string(format)));
-  }
+  for (size_t i = 0; i < kTexelFormatCount; ++i)
+    if (kTexelFormats[i].format == format) {
+      if (!*views_[i])
+        throw Error(fmt::format("gpu::Buffer: no {} view of a {}-byte buffer (unsupported by the device, under one "
+                                "texel, or over its texel limit)",
+                                vk::to_string(format), bytes_));
+      return *views_[i];
+    }
+  throw Error(fmt::format("gpu::Buffer: texel buffers of {} are not supported", vk::to_string(format)));
 }
 
 void upload(Context& ctx, Buffer& dst, const void* src, size_t bytes, size_t dst_offset) {

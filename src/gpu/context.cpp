@@ -202,6 +202,10 @@ Context::Context(const ContextOptions& options) {
   vk::PhysicalDeviceFeatures features{};
   extended_formats_ = physical_.getFeatures().shaderStorageImageExtendedFormats == VK_TRUE;
   features.shaderStorageImageExtendedFormats = extended_formats_ ? VK_TRUE : VK_FALSE;
+  for (size_t i = 0; i < kTexelFormatCount; ++i)
+    if (physical_.getFormatProperties(kTexelFormats[i].format).bufferFeatures &
+        vk::FormatFeatureFlagBits::eStorageTexelBuffer)
+      texel_formats_ |= 1u << i;
   vk::DeviceCreateInfo device_info{.queueCreateInfoCount = 1,
                                    .pQueueCreateInfos = &queue_info,
                                    .enabledExtensionCount = static_cast<uint32_t>(extensions.size()),
@@ -252,6 +256,12 @@ Result<> Context::submit(const vk::SubmitInfo& info, vk::Fence fence) {
   const auto* d = device_.getDispatcher();
   MRNAV_VK_CHECK(d->vkQueueSubmit(*queue_, 1, reinterpret_cast<const VkSubmitInfo*>(&info), static_cast<VkFence>(fence)));
   return {};
+}
+
+bool Context::has_storage_texel_format(vk::Format format) const {
+  for (size_t i = 0; i < kTexelFormatCount; ++i)
+    if (kTexelFormats[i].format == format) return (texel_formats_ >> i) & 1u;
+  return false;
 }
 
 void Context::submit_and_wait(const std::function<void(CommandList&)>& record) {

@@ -3,7 +3,6 @@
 #include <fmt/core.h>
 
 #include "mrnav/core/error.hpp"
-#include "mrnav/gpu/buffer.hpp"
 
 namespace mrnav::gpu {
 
@@ -60,16 +59,11 @@ std::vector<vk::Format> shader_bindings(const ShaderCode& code) {
       if (pointee.op != kOpTypeImage || pointee.dim != kDimBuffer || pointee.sampled != kStorageImage)
         throw Error(fmt::format("shader {}: binding {} is a sampler or image, kernels bind storage (texel) buffers",
                                 code.name, v.binding));
-      switch (pointee.format) {  // SPIR-V ImageFormat
-        case 1: f = vk::Format::eR32G32B32A32Sfloat; break;
-        case 3: f = vk::Format::eR32Sfloat; break;
-        case 6: f = vk::Format::eR32G32Sfloat; break;
-        case 24: f = vk::Format::eR32Sint; break;
-        case 33: f = vk::Format::eR32Uint; break;
-        default:
-          throw Error(fmt::format("shader {}: binding {} has texel format {} (SPIR-V ImageFormat)", code.name,
-                                  v.binding, pointee.format));
-      }
+      for (const TexelFormat& t : kTexelFormats)
+        if (t.spirv == pointee.format) f = t.format;
+      if (f == vk::Format::eUndefined)
+        throw Error(fmt::format("shader {}: binding {} has texel format {} (SPIR-V ImageFormat)", code.name,
+                                v.binding, pointee.format));
     } else if (v.storage_class != kStorageClassStorageBuffer) {
       throw Error(fmt::format("shader {}: binding {} is not a storage buffer (storage class {})", code.name, v.binding,
                               v.storage_class));
@@ -103,12 +97,10 @@ Kernel::Kernel(const Context& ctx, const KernelDesc& desc)
   for (uint32_t i = 0; i < desc.buffers; ++i) {
     const vk::Format f = texel_format(i);
     if (f != vk::Format::eUndefined) {
-      (void)texel_bytes(f);  // a format the buffers can view
       if (f == vk::Format::eR32G32Sfloat && !ctx.has_extended_storage_formats())
         throw Error(fmt::format("kernel {}: {} lacks shaderStorageImageExtendedFormats (rg32f texel buffers)", name_,
                                 ctx.device_name()));
-      if (!(ctx.physical_device().getFormatProperties(f).bufferFeatures &
-            vk::FormatFeatureFlagBits::eStorageTexelBuffer))
+      if (!ctx.has_storage_texel_format(f))
         throw Error(fmt::format("kernel {}: {} has no storage texel buffers of {}", name_, ctx.device_name(),
                                 vk::to_string(f)));
     }

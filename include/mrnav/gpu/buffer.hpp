@@ -1,10 +1,8 @@
 #pragma once
 // Buffers and images. Allocated at setup, never per frame. A Buffer borrows its Context.
+#include <array>
 #include <cstring>
-#include <memory>
-#include <mutex>
 #include <span>
-#include <vector>
 
 #include "mrnav/gpu/context.hpp"
 
@@ -34,27 +32,21 @@ class Buffer {
     return {static_cast<T*>(mapped_), static_cast<size_t>(bytes_ / sizeof(T))};
   }
 
-  // The whole buffer as a storage texel buffer of `format` (GLSL imageBuffer), for kernels that bind it
-  // so (KernelDesc::texel). Made the first time a format is asked for and kept while the buffer lives;
-  // the first such dispatch of a buffer is usually recorded at setup or in the first frame.
+  // The whole buffer as a storage texel buffer of `format` (GLSL imageBuffer), for kernels whose shader
+  // binds it so (Kernel::texel_format). Made with the buffer for every kTexelFormats entry the device
+  // supports, the buffer holds at least one texel of and the device's texel limit allows; any other
+  // request throws.
   vk::BufferView texel_view(vk::Format format) const;
 
  private:
-  struct TexelViews {
-    std::mutex mutex;
-    std::vector<std::pair<vk::Format, vk::raii::BufferView>> views;
-  };
-  // Declared in creation order: memory is bound to the buffer, so the buffer dies first; views last.
+  // Declared in creation order: memory is bound to the buffer and views view it, so views die first,
+  // then the buffer, then the memory.
   vk::raii::DeviceMemory memory_{nullptr};
   vk::raii::Buffer buffer_{nullptr};
   vk::DeviceSize bytes_ = 0;
   void* mapped_ = nullptr;
-  const Context* ctx_ = nullptr;
-  std::unique_ptr<TexelViews> texel_views_;
+  std::array<vk::raii::BufferView, kTexelFormatCount> views_{nullptr, nullptr, nullptr, nullptr, nullptr};
 };
-
-// Bytes per texel of the texel-buffer formats kernels use (R32 float/uint/int, RG32 and RGBA32 float).
-vk::DeviceSize texel_bytes(vk::Format format);
 
 // Setup-time transfers between CPU memory and any Buffer (direct when mapped, else through a staging
 // buffer and a one-shot submit). Not for the frame path: record CommandList::copy into staging instead.

@@ -13,6 +13,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <iterator>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -23,6 +24,21 @@
 namespace mrnav::gpu {
 
 class CommandList;
+
+// The texel formats kernels bind buffers as (GLSL imageBuffer r32f, r32ui, r32i, rg32f, rgba32f): the
+// Vulkan format, its size in bytes and its SPIR-V ImageFormat code. Every Buffer holds a view of each
+// that the device supports (Buffer::texel_view); gpu::shader_bindings reads shaders' formats from it.
+struct TexelFormat {
+  vk::Format format;
+  uint32_t bytes;
+  uint32_t spirv;
+};
+inline constexpr TexelFormat kTexelFormats[] = {{vk::Format::eR32Sfloat, 4, 3},
+                                                {vk::Format::eR32Uint, 4, 33},
+                                                {vk::Format::eR32Sint, 4, 24},
+                                                {vk::Format::eR32G32Sfloat, 8, 6},
+                                                {vk::Format::eR32G32B32A32Sfloat, 16, 1}};
+inline constexpr size_t kTexelFormatCount = std::size(kTexelFormats);
 
 struct ContextOptions {
   std::string device_name;          // empty: $MRNAV_DEVICE, then automatic choice
@@ -62,6 +78,8 @@ class Context {
   bool has_push_descriptors() const { return push_descriptors_; }
   // shaderStorageImageExtendedFormats enabled (rg32f and other two-channel storage texel buffers).
   bool has_extended_storage_formats() const { return extended_formats_; }
+  // The device can use `format` for storage texel buffers (one of kTexelFormats; queried once).
+  bool has_storage_texel_format(vk::Format format) const;
   bool has_timestamps() const { return timestamp_valid_bits_ > 0; }
   double timestamp_period_ns() const { return timestamp_period_ns_; }
   // Timestamp marks on (default) or off at run time, for measuring what the profiling costs: while off,
@@ -108,6 +126,7 @@ class Context {
   bool validation_ = false;
   bool push_descriptors_ = false;
   bool extended_formats_ = false;
+  uint32_t texel_formats_ = 0;  // bit i: kTexelFormats[i] usable for storage texel buffers
   bool unified_memory_ = false;
   uint32_t timestamp_valid_bits_ = 0;
   double timestamp_period_ns_ = 1.0;

@@ -3,7 +3,7 @@
 // set 0 are storage buffers (GLSL: layout(set = 0, binding = i) buffer ...) or storage texel buffers
 // (layout(set = 0, binding = i, rg32f) uniform imageBuffer ...), as the shader declares them (read from
 // its SPIR-V), plus one push-constant block of push_bytes. Texel buffers exist for CPU devices: lavapipe
-// reads a storage buffer at a per-invocation index one lane at a time through the stack, 3 to 4 times
+// reads a storage buffer at a per-invocation index one lane at a time through the stack, about 4 times
 // slower than the same reads as imageLoad (a 640x480 TV-L1 dual step: 17.6 against 4.1 ms); on a GPU both
 // are plain loads. Every Buffer can be bound either way (Buffer::texel_view).
 // Specialization constants: ids 0, 1, 2 are the workgroup size (layout(local_size_x_id = 0,
