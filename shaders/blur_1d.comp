@@ -9,7 +9,7 @@ layout(constant_id = 3) const int kAxis = 0;
 
 layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;  // texel buffers (gpu/kernel.hpp)
 layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer dst;
-layout(set = 0, binding = 2) readonly buffer Taps { float taps[]; };
+layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer taps;  // w[0 .. radius]
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -17,18 +17,19 @@ layout(push_constant) uniform Push {
 } pc;
 
 float S(int i) { return imageLoad(src, i).x; }
+float W(int k) { return imageLoad(taps, k).x; }
 
 void main() {
   const ivec2 p = ivec2(gl_GlobalInvocationID.xy);
   if (p.x >= pc.width || p.y >= pc.height) return;
-  float sum = taps[0] * S(p.y * pc.width + p.x);
+  float sum = W(0) * S(p.y * pc.width + p.x);
   if (kAxis == 0) {
     const int row = p.y * pc.width;
     for (int k = 1; k <= pc.radius; ++k)
-      sum += taps[k] * (S(row + reflect101(p.x - k, pc.width)) + S(row + reflect101(p.x + k, pc.width)));
+      sum += W(k) * (S(row + reflect101(p.x - k, pc.width)) + S(row + reflect101(p.x + k, pc.width)));
   } else {
     for (int k = 1; k <= pc.radius; ++k)
-      sum += taps[k] * (S(reflect101(p.y - k, pc.height) * pc.width + p.x) +
+      sum += W(k) * (S(reflect101(p.y - k, pc.height) * pc.width + p.x) +
                         S(reflect101(p.y + k, pc.height) * pc.width + p.x));
   }
   imageStore(dst, p.y * pc.width + p.x, vec4(sum));

@@ -6,8 +6,9 @@
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const int kFormat = 0;
 
-layout(set = 0, binding = 0) readonly buffer Src { uint src[]; };
-layout(set = 0, binding = 1) writeonly buffer Dst { float dst[]; };
+// Texel buffers (gpu/kernel.hpp): the bytes read as 32-bit words, the grey written as floats.
+layout(set = 0, binding = 0, r32ui) uniform readonly restrict uimageBuffer src;
+layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer dst;
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -15,7 +16,7 @@ layout(push_constant) uniform Push {
   float scale;
 } pc;
 
-float byte_at(int offset) { return float((src[offset >> 2] >> uint((offset & 3) * 8)) & 0xffu); }
+float byte_at(int offset) { return float((imageLoad(src, offset >> 2).x >> uint((offset & 3) * 8)) & 0xffu); }
 
 void main() {
   const ivec2 p = ivec2(gl_GlobalInvocationID.xy);
@@ -33,5 +34,5 @@ void main() {
     const float b = kFormat == 2 ? c2 : c0;
     g = 0.299 * r + 0.587 * c1 + 0.114 * b;
   }
-  dst[p.y * pc.width + p.x] = g * pc.scale;
+  imageStore(dst, p.y * pc.width + p.x, vec4(g * pc.scale));
 }

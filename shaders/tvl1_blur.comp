@@ -21,8 +21,10 @@ layout(constant_id = 5) const bool kDecimate = false;
 
 layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;  // texel buffers (gpu/kernel.hpp)
 layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer dst;
-layout(set = 0, binding = 2) readonly buffer Taps { float taps[]; };
-layout(set = 0, binding = 3) readonly buffer Range { float range[]; };
+// The taps and the range are texel buffers too: on lavapipe an indexed storage-buffer load costs a
+// per-lane loop even when the index is uniform (with them this pass took twice as long).
+layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer taps;   // w[0 .. radius]
+layout(set = 0, binding = 3, r32f) uniform readonly restrict imageBuffer range;  // {lo, gain}
 layout(push_constant) uniform Push {
   int width;   // source
   int height;
@@ -30,6 +32,7 @@ layout(push_constant) uniform Push {
 } pc;
 
 float S(int i) { return imageLoad(src, i).x; }
+float W(int k) { return imageLoad(taps, k).x; }
 
 void main() {
   const ivec2 p = ivec2(gl_GlobalInvocationID.xy);
@@ -41,17 +44,17 @@ void main() {
   const int c = (kAxis == 0 ? p.x : p.y) * (kDecimate ? 2 : 1);
   const int base = kAxis == 0 ? p.y * pc.width : p.x;
   const int step = kAxis == 0 ? 1 : ow;  // the source row length is the output's (x is not decimated)
-  float sum = taps[0] * S(base + c * step);
+  float sum = W(0) * S(base + c * step);
   if (pc.radius < n) {  // uniform: one reflection at most on either side
     for (int k = 1; k <= pc.radius; ++k) {
       const int l = abs(c - k);
       const int r = c + k < n ? c + k : 2 * n - 2 - (c + k);
-      sum += taps[k] * (S(base + l * step) + S(base + r * step));
+      sum += W(k) * (S(base + l * step) + S(base + r * step));
     }
   } else {
     for (int k = 1; k <= pc.radius; ++k)
-      sum += taps[k] * (S(base + reflect101(c - k, n) * step) + S(base + reflect101(c + k, n) * step));
+      sum += W(k) * (S(base + reflect101(c - k, n) * step) + S(base + reflect101(c + k, n) * step));
   }
-  if (kAffine) sum = (sum - range[0]) * range[1];
+  if (kAffine) sum = (sum - imageLoad(range, 0).x) * imageLoad(range, 1).x;
   imageStore(dst, p.y * ow + p.x, vec4(sum));
 }

@@ -5,13 +5,17 @@
 //   grad u_d = forward differences (0 on the last column / row)
 //   p_d <- (p_d + (tau/theta) grad u_d) / (1 + (tau/theta) |grad u_d|)
 // Reads u at the pixel and its right and lower neighbours; writes p at the pixel only.
-// Layout: u = (u1, u2), p = (p11, p12, p21, p22) (see tvl1_primal.comp), as texel buffers (imageBuffer:
-// on lavapipe 3 to 4 times faster than indexed storage-buffer reads; see gpu/kernel.hpp).
+// Layout: u = (u1, u2), p = (p11, p12, p21, p22) (see tvl1_primal.comp). Reads through texel buffers
+// (imageBuffer: on lavapipe 3 to 4 times faster than indexed storage-buffer reads; see gpu/kernel.hpp);
+// p is written through a storage buffer bound to the same memory (binding 2): a 4-float storage-buffer
+// store costs lavapipe a tenth of this step less than a 4-channel texel store. Each invocation reads and
+// writes only its own p, so the two views of one buffer need no ordering (and are not `restrict`).
 // CPU reference: vision::ref::tvl1_dual (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
 layout(set = 0, binding = 0, rg32f) uniform readonly restrict imageBuffer u;
-layout(set = 0, binding = 1, rgba32f) uniform restrict imageBuffer p;
+layout(set = 0, binding = 1, rgba32f) uniform readonly imageBuffer p;
+layout(set = 0, binding = 2) writeonly buffer POut { vec4 p_out[]; };  // the same buffer as p
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -29,5 +33,5 @@ void main() {
   if (q.y < h - 1) dy = imageLoad(u, i + w).xy - a;
   const float n1 = 1.0 + pc.taut * sqrt(dx.x * dx.x + dy.x * dy.x);
   const float n2 = 1.0 + pc.taut * sqrt(dx.y * dx.y + dy.y * dy.y);
-  imageStore(p, i, (imageLoad(p, i) + pc.taut * vec4(dx.x, dy.x, dx.y, dy.y)) / vec4(n1, n1, n2, n2));
+  p_out[i] = (imageLoad(p, i) + pc.taut * vec4(dx.x, dy.x, dx.y, dy.y)) / vec4(n1, n1, n2, n2);
 }

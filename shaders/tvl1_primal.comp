@@ -7,8 +7,10 @@
 //   v   = u + l g   if rho < -l |g|^2,   u - l g   if rho > l |g|^2,   u - rho g / |g|^2 otherwise
 //         (g = (I1wx, I1wy), l = lambda theta; no step where |g|^2 < 1e-10)
 //   u   = v + theta div p                    (div: adjoint of tvl1_dual's forward differences)
-// When pc.check != 0 each subgroup also writes the sum of |u_new - u_old|^2 over its pixels to
-// partials[workgroup index * kSlots + subgroup id], for the stopping rule (tvl1_gate.comp sums them).
+// With specialization constant 3 (kCheck) each subgroup also writes the sum of |u_new - u_old|^2 over its
+// pixels to partials[workgroup index * kSlots + subgroup id], for the stopping rule (tvl1_gate.comp sums
+// them). A constant, not a push-constant flag: on lavapipe a store costs a per-lane loop even in a branch
+// that no lane takes (the flag cost the steps that do not check 20% of their time).
 // A subgroup reduction needs no barrier: on a CPU device (lavapipe) a barrier or shared memory makes the
 // whole shader run as coroutines, 2.5x slower even on steps that do not check. kSlots = invocations / 4
 // holds every subgroup of size >= 4; slots of absent subgroups stay 0 (zeroed at setup).
@@ -18,6 +20,7 @@
 //   u = (u1, u2), p = (p11, p12, p21, p22), terms = (I1wx, I1wy, rho_c, 0).
 // CPU reference: vision::ref::tvl1_primal (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
+layout(constant_id = 3) const bool kCheck = false;
 
 layout(set = 0, binding = 0, rg32f) uniform restrict imageBuffer u;
 layout(set = 0, binding = 1, rgba32f) uniform readonly restrict imageBuffer p;
@@ -28,7 +31,6 @@ layout(push_constant) uniform Push {
   int height;
   float lt;     // lambda * theta
   float theta;
-  int check;    // 1: write this workgroup's sum of squared changes
 } pc;
 
 const uint kSlots = gl_WorkGroupSize.x * gl_WorkGroupSize.y * gl_WorkGroupSize.z / 4;
@@ -62,7 +64,7 @@ void main() {
     imageStore(u, i, vec4(b, 0.0, 0.0));
     change = (b.x - a.x) * (b.x - a.x) + (b.y - a.y) * (b.y - a.y);
   }
-  if (pc.check != 0) {  // uniform: every invocation takes this branch or none does
+  if (kCheck) {
     const float sum = subgroupAdd(change);
     if (subgroupElect())
       partials[(gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * kSlots + gl_SubgroupID] = sum;

@@ -7,18 +7,17 @@
 // packed layout of tvl1_primal.comp (u = (u1, u2)).
 // With border masking (constant 4 = 1), pixels whose x + u lies outside [0, w-1] x [0, h-1] get all terms
 // 0: no data term there (the IPOL reference zeroes the warped images outside the domain).
-// All bindings are texel buffers (imageBuffer, see gpu/kernel.hpp).
+// I1 comes packed with its gradient, i1 = (I1, I1x, I1y, 0) per pixel (tvl1_gradient.comp): one load
+// per tap for the three. All bindings are texel buffers (imageBuffer, see gpu/kernel.hpp).
 // CPU reference: vision::ref::tvl1_warp_terms (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kBicubic = true;
 layout(constant_id = 4) const bool kBorderMask = true;
 
 layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer i0;
-layout(set = 0, binding = 1, r32f) uniform readonly restrict imageBuffer i1;
-layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer i1x;
-layout(set = 0, binding = 3, r32f) uniform readonly restrict imageBuffer i1y;
-layout(set = 0, binding = 4, rg32f) uniform readonly restrict imageBuffer u;
-layout(set = 0, binding = 5, rgba32f) uniform writeonly restrict imageBuffer terms;
+layout(set = 0, binding = 1, rgba32f) uniform readonly restrict imageBuffer i1;
+layout(set = 0, binding = 2, rg32f) uniform readonly restrict imageBuffer u;
+layout(set = 0, binding = 3, rgba32f) uniform writeonly restrict imageBuffer terms;
 layout(push_constant) uniform Push {
   int width;
   int height;
@@ -36,8 +35,6 @@ void main() {
     return;
   }
   const Taps t = sample_taps(kBicubic, x, y, w, h, w);
-  const float iw = TVL1_SAMPLE(kBicubic, i1, t);
-  const float wx = TVL1_SAMPLE(kBicubic, i1x, t);
-  const float wy = TVL1_SAMPLE(kBicubic, i1y, t);
-  imageStore(terms, i, vec4(wx, wy, iw - wx * f.x - wy * f.y - imageLoad(i0, i).x, 0.0));
+  const vec3 s = TVL1_SAMPLE_V(kBicubic, i1, t).xyz;  // (I1, I1x, I1y) at x + u
+  imageStore(terms, i, vec4(s.y, s.z, s.x - s.y * f.x - s.z * f.y - imageLoad(i0, i).x, 0.0));
 }

@@ -53,9 +53,11 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
     throw Error(fmt::format("TV-L1: {} lacks subgroup arithmetic in compute shaders (subgroup size {})",
                             ctx.device_name(), sub.subgroupSize));
   const bool bicubic = interp == Interp::Bicubic;
-  primal_ = kernel(ctx, ShaderId::tvl1_primal, 4, sizeof(Tvl1PrimalPush), kLocal2d);
-  dual_ = kernel(ctx, ShaderId::tvl1_dual, 2, sizeof(Tvl1DualPush), kLocal2d);
-  warp_ = kernel(ctx, ShaderId::tvl1_warp, 6, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
+  for (int check = 0; check < 2; ++check)
+    primal_[check] = kernel(ctx, ShaderId::tvl1_primal, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
+  dual_ = kernel(ctx, ShaderId::tvl1_dual, 3, sizeof(Tvl1DualPush), kLocal2d);
+  warp_ = kernel(ctx, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
+  gradient_ = kernel(ctx, ShaderId::tvl1_gradient, 2, sizeof(SizePush), kLocal2d);
   gate_ = kernel(ctx, ShaderId::tvl1_gate, 3, sizeof(Tvl1GatePush), kLocal1d);
   for (int f = 0; f < 2; ++f)
     minmax_[f] = kernel(ctx, ShaderId::tvl1_minmax, 4, sizeof(Tvl1CountPush), kLocal1d, {f == 1});
@@ -75,7 +77,7 @@ std::array<uint32_t, 3> TvL1Ops::local_size() { return kLocal2d; }
 uint32_t TvL1Ops::partial_slots() { return kPartialSlots; }
 
 gpu::Groups TvL1Ops::groups(int width, int height) const {
-  return CommandList::cover(primal_, uint32_t(width), uint32_t(height));
+  return CommandList::cover(primal_[0], uint32_t(width), uint32_t(height));
 }
 
 vk::DeviceSize TvL1Ops::partials_count(int width, int height) {
@@ -104,24 +106,29 @@ void TvL1Ops::blur(CommandList& cmd, int axis, const GaussianTaps& taps, const B
                BlurPush{width, height, taps.radius()});
 }
 
-void TvL1Ops::warp_terms(CommandList& cmd, const Buffer& i0, const Buffer& i1, const Buffer& i1x, const Buffer& i1y,
-                         const Buffer& u, const Buffer& terms, int width, int height) const {
-  cmd.dispatch(warp_, {i0, i1, i1x, i1y, u, terms}, groups(width, height), SizePush{width, height});
+void TvL1Ops::gradient(CommandList& cmd, const Buffer& image, const Buffer& sampled, int width, int height) const {
+  cmd.dispatch(gradient_, {image, sampled}, groups(width, height), SizePush{width, height});
+}
+
+void TvL1Ops::warp_terms(CommandList& cmd, const Buffer& i0, const Buffer& i1, const Buffer& u, const Buffer& terms,
+                         int width, int height) const {
+  cmd.dispatch(warp_, {i0, i1, u, terms}, groups(width, height), SizePush{width, height});
 }
 
 void TvL1Ops::primal(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& terms, const Buffer& partials,
                      int width, int height, double lambda, double theta, bool check, const Indirect* indirect) const {
-  const Tvl1PrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta),
-                            check ? 1 : 0};
-  if (indirect) cmd.dispatch_indirect(primal_, {u, p, terms, partials}, *indirect->args, indirect->offset, push);
-  else cmd.dispatch(primal_, {u, p, terms, partials}, groups(width, height), push);
+  const Tvl1PrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta)};
+  const gpu::Kernel& k = primal_[check ? 1 : 0];
+  if (indirect) cmd.dispatch_indirect(k, {u, p, terms, partials}, *indirect->args, indirect->offset, push);
+  else cmd.dispatch(k, {u, p, terms, partials}, groups(width, height), push);
 }
 
 void TvL1Ops::dual(CommandList& cmd, const Buffer& u, const Buffer& p, int width, int height, double tau,
                    double theta, const Indirect* indirect) const {
   const Tvl1DualPush push{width, height, static_cast<float>(tau / theta)};
-  if (indirect) cmd.dispatch_indirect(dual_, {u, p}, *indirect->args, indirect->offset, push);
-  else cmd.dispatch(dual_, {u, p}, groups(width, height), push);
+  // p twice: read as a texel buffer, written as a storage buffer (see tvl1_dual.comp)
+  if (indirect) cmd.dispatch_indirect(dual_, {u, p, p}, *indirect->args, indirect->offset, push);
+  else cmd.dispatch(dual_, {u, p, p}, groups(width, height), push);
 }
 
 void TvL1Ops::gate(CommandList& cmd, const Buffer& partials, const Buffer& args, const Buffer& counters,
@@ -165,8 +172,7 @@ TvL1Flow::TvL1Flow(gpu::Context& ctx, const ImageOps& ops, int width, int height
   for (auto& p : pyramid_)
     for (const LevelSize& s : sizes_) {
       p.image.push_back(floats(ctx, s));
-      p.grad_x.push_back(floats(ctx, s));
-      p.grad_y.push_back(floats(ctx, s));
+      p.sampled.push_back(floats(ctx, s, 4));
     }
   for (const LevelSize& s : sizes_) level_.push_back(Level{floats(ctx, s, 2), floats(ctx, s, 4)});
   terms_ = floats(ctx, sizes_[0], 4);
@@ -250,8 +256,7 @@ void TvL1Flow::record_pyramid(CommandList& cmd, int slot, const Buffer& frame, b
   // every level written, read by the gradients
   cmd.barrier(Hazard::ComputeToCompute);
   for (int s = 0; s < levels(); ++s)
-    ops_.gradient(cmd, p.image[size_t(s)], p.grad_x[size_t(s)], p.grad_y[size_t(s)], sizes_[size_t(s)].width,
-                  sizes_[size_t(s)].height);
+    tvl1_.gradient(cmd, p.image[size_t(s)], p.sampled[size_t(s)], sizes_[size_t(s)].width, sizes_[size_t(s)].height);
 }
 
 void TvL1Flow::record_pair(CommandList& cmd, const Buffer& i0, const Buffer& i1) {
@@ -329,8 +334,7 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const Pyramid& p0 = pyramid_[size_t(1 - current_)];
   const Pyramid& p1 = pyramid_[size_t(current_)];
-  tvl1_.warp_terms(cmd, p0.image[size_t(s)], p1.image[size_t(s)], p1.grad_x[size_t(s)], p1.grad_y[size_t(s)], l.u,
-                   terms_, w, h);
+  tvl1_.warp_terms(cmd, p0.image[size_t(s)], p1.sampled[size_t(s)], l.u, terms_, w, h);
   // warp terms written, read by the primal steps
   cmd.barrier(Hazard::ComputeToCompute);
 

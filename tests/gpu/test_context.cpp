@@ -92,16 +92,20 @@ TEST_F(Core, EveryRegisteredShaderBuildsAPipeline) {
 
 TEST(ShaderBindings, ReadFromTheSpirv) {
   using F = vk::Format;
-  // tvl1_dual.comp: u (rg32f) and p (rgba32f) as texel buffers.
+  // tvl1_dual.comp: u (rg32f) and p (rgba32f) read as texel buffers, p written as a storage buffer.
   EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::tvl1_dual)),
-            (std::vector<F>{F::eR32G32Sfloat, F::eR32G32B32A32Sfloat}));
+            (std::vector<F>{F::eR32G32Sfloat, F::eR32G32B32A32Sfloat, F::eUndefined}));
   // tvl1_primal.comp: u, p, terms as texel buffers, the partial sums a storage buffer.
   EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::tvl1_primal)),
             (std::vector<F>{F::eR32G32Sfloat, F::eR32G32B32A32Sfloat, F::eR32G32B32A32Sfloat, F::eUndefined}));
   EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::gradient)),
             (std::vector<F>{F::eR32Sfloat, F::eR32Sfloat, F::eR32Sfloat}));
-  // convert_u8.comp: storage buffers only.
-  EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::convert_u8)), (std::vector<F>{F::eUndefined, F::eUndefined}));
+  // convert_u8.comp: 32-bit words of bytes in (r32ui), floats out.
+  EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::convert_u8)),
+            (std::vector<F>{F::eR32Uint, F::eR32Sfloat}));
+  // tvl1_gate.comp: storage buffers only.
+  EXPECT_EQ(gpu::shader_bindings(gpu::shader_code(gpu::ShaderId::tvl1_gate)),
+            (std::vector<F>{F::eUndefined, F::eUndefined, F::eUndefined}));
   const uint32_t not_spirv[6] = {1, 2, 3, 4, 5, 6};
   EXPECT_THROW(gpu::shader_bindings(gpu::ShaderCode{"bad", not_spirv, 6}), Error);
 }

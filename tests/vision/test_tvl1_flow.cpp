@@ -103,8 +103,16 @@ void Tvl1Flow::check_pyramid(double zoom) {
     const test::Tolerance tol{5e-3, 1e-5};
     EXPECT_TRUE(test::images_near(get(flow.previous_image(s)), p0.image[size_t(s)], tol));
     EXPECT_TRUE(test::images_near(get(flow.current_image(s)), p1.image[size_t(s)], tol));
-    EXPECT_TRUE(test::images_near(get(flow.current_grad_x(s)), p1.grad_x[size_t(s)], tol));
-    EXPECT_TRUE(test::images_near(get(flow.current_grad_y(s)), p1.grad_y[size_t(s)], tol));
+    std::vector<float> sampled(size_t(size.width) * size_t(size.height) * 4);
+    gpu::download(ctx(), flow.current_sampled(s), sampled.data(), sampled.size() * sizeof(float));
+    auto channel = [&](size_t k) {
+      ImageF img(size.width, size.height);
+      for (size_t i = 0; i < img.size(); ++i) img[i] = sampled[i * 4 + k];
+      return img;
+    };
+    EXPECT_TRUE(test::images_near(channel(0), p1.image[size_t(s)], tol));
+    EXPECT_TRUE(test::images_near(channel(1), p1.grad_x[size_t(s)], tol));
+    EXPECT_TRUE(test::images_near(channel(2), p1.grad_y[size_t(s)], tol));
   }
 }
 

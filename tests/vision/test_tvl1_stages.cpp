@@ -174,10 +174,11 @@ TEST_F(Tvl1Stages, WarpTermsMatchReference) {
                 if (std::abs(c + double(v) - edge) < 1e-3) v += 0.01f;
             }
           }
-        Buffer b0 = to_gpu(i0), b1 = to_gpu(i1), bx = to_gpu(gx), by = to_gpu(gy), bu = to_gpu(pack({&u1, &u2})),
+        const ImageF zero(w, h);
+        Buffer b0 = to_gpu(i0), b1 = to_gpu(pack({&i1, &gx, &gy, &zero})), bu = to_gpu(pack({&u1, &u2})),
                terms(ctx(), size_t(w) * size_t(h) * 16);
         ctx().submit_and_wait([&](gpu::CommandList& cmd) {
-          ops(interp, mask).warp_terms(cmd, b0, b1, bx, by, bu, terms, w, h);
+          ops(interp, mask).warp_terms(cmd, b0, b1, bu, terms, w, h);
         });
         const auto got = from_gpu(terms, size_t(w) * size_t(h) * 4);
         const ref::WarpTerms want = ref::tvl1_warp_terms(i0, i1, gx, gy, u1, u2, interp, mask);
@@ -186,6 +187,25 @@ TEST_F(Tvl1Stages, WarpTermsMatchReference) {
         EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 2), want.rho, {5e-2, 1e-5}));
       }
     }
+  }
+}
+
+// The packed sample image of a pyramid level: the image itself, bit-exact, and its central-difference
+// gradient (a difference of two floats halved: within float rounding of the double reference), at
+// awkward sizes (1-wide axes have a zero gradient along them).
+TEST_F(Tvl1Stages, PackedGradientMatchesReference) {
+  for (auto [w, h] : test::kAwkwardSizes) {
+    SCOPED_TRACE(testing::Message() << w << "x" << h);
+    const ImageF img = test::smooth_random_image(w, h, uint32_t(7 * w + h));
+    ImageF gx, gy;
+    ref::gradient(img, gx, gy);
+    Buffer src = to_gpu(img), dst(ctx(), size_t(w) * size_t(h) * 16);
+    ctx().submit_and_wait([&](gpu::CommandList& cmd) { ops().gradient(cmd, src, dst, w, h); });
+    const auto got = from_gpu(dst, size_t(w) * size_t(h) * 4);
+    EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 0), img, {0.0, 0.0}));
+    EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 1), gx, {1e-4, 1e-6}));
+    EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 2), gy, {1e-4, 1e-6}));
+    EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 3), ImageF(w, h), {0.0, 0.0}));
   }
 }
 
@@ -406,12 +426,16 @@ TEST_F(Tvl1Stages, RealFrameWarpAndIterations) {
   ImageF u1(w, h), u2(w, h);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) u1(x, y) = truth.u(4 * x, 4 * y) / 4, u2(x, y) = truth.v(4 * x, 4 * y) / 4;
-  Buffer b0 = to_gpu(p0.image[s]), b1 = to_gpu(p1.image[s]), bx = to_gpu(p1.grad_x[s]), by = to_gpu(p1.grad_y[s]);
+  // I1 and its gradient packed by the GPU's own gradient pass, as in the solver.
+  Buffer b0 = to_gpu(p0.image[s]), b1 = to_gpu(p1.image[s]), b1s(ctx(), size_t(w) * size_t(h) * 16);
   Buffer bu = to_gpu(pack({&u1, &u2})), bp = to_gpu(std::vector<float>(size_t(w) * size_t(h) * 4, 0.0f));
   Buffer terms(ctx(), size_t(w) * size_t(h) * 16);
   Buffer partials = to_gpu(std::vector<float>(TvL1Ops::partials_count(w, h), 0.0f));
   ctx().submit_and_wait([&](gpu::CommandList& cmd) {
-    ops().warp_terms(cmd, b0, b1, bx, by, bu, terms, w, h);
+    ops().gradient(cmd, b1, b1s, w, h);
+    // the packed I1 written by the gradient pass, read by the warp
+    cmd.barrier(gpu::Hazard::ComputeToCompute);
+    ops().warp_terms(cmd, b0, b1s, bu, terms, w, h);
     // terms written by the warp, read by the primal steps
     cmd.barrier(gpu::Hazard::ComputeToCompute);
     for (int it = 0; it < 10; ++it) {

@@ -34,9 +34,8 @@ namespace mrnav::vision {
 struct Tvl1PrimalPush {
   int32_t width, height;
   float lt, theta;
-  int32_t check;
 };
-static_assert(sizeof(Tvl1PrimalPush) == 20);
+static_assert(sizeof(Tvl1PrimalPush) == 16);
 struct Tvl1DualPush {
   int32_t width, height;
   float taut;
@@ -96,8 +95,12 @@ class TvL1Ops {
   // then (n + 1) / 2 long on it: a zoom-by-1/2 step is an x pass and a y pass that decimate).
   void blur(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& dst,
             int width, int height, const gpu::Buffer* range = nullptr, bool decimate = false) const;
-  void warp_terms(gpu::CommandList& cmd, const gpu::Buffer& i0, const gpu::Buffer& i1, const gpu::Buffer& i1x,
-                  const gpu::Buffer& i1y, const gpu::Buffer& u, const gpu::Buffer& terms, int width, int height) const;
+  // sampled = (I, Ix, Iy, 0) per pixel of a pyramid level (central differences, as vision::ref::gradient).
+  void gradient(gpu::CommandList& cmd, const gpu::Buffer& image, const gpu::Buffer& sampled, int width,
+                int height) const;
+  // i1 packed as gradient() writes it.
+  void warp_terms(gpu::CommandList& cmd, const gpu::Buffer& i0, const gpu::Buffer& i1, const gpu::Buffer& u,
+                  const gpu::Buffer& terms, int width, int height) const;
   // check: also write the partial sums of squared change. indirect: group counts from the GPU.
   void primal(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& terms,
               const gpu::Buffer& partials, int width, int height, double lambda, double theta, bool check,
@@ -120,7 +123,7 @@ class TvL1Ops {
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
-  gpu::Kernel primal_, dual_, warp_, gate_, minmax_[2], median_, upsample_u_, upsample_p_, unpack_;
+  gpu::Kernel primal_[2], dual_, warp_, gradient_, gate_, minmax_[2], median_, upsample_u_, upsample_p_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
@@ -157,11 +160,11 @@ class TvL1Flow {
   const gpu::Buffer& v() const { return out_v_; }
 
   // The pyramids of the last recorded flow: previous = I0, current = I1 (in a stream, current is the
-  // newest frame). Smoothed images and (for current) central-difference gradients, per level.
+  // newest frame). Smoothed images per level, and for current the same packed with its central-difference
+  // gradient, (I, Ix, Iy, 0) per pixel (what the warp samples).
   const gpu::Buffer& previous_image(int level) const { return pyramid_[1 - current_].image.at(size_t(level)); }
   const gpu::Buffer& current_image(int level) const { return pyramid_[current_].image.at(size_t(level)); }
-  const gpu::Buffer& current_grad_x(int level) const { return pyramid_[current_].grad_x.at(size_t(level)); }
-  const gpu::Buffer& current_grad_y(int level) const { return pyramid_[current_].grad_y.at(size_t(level)); }
+  const gpu::Buffer& current_sampled(int level) const { return pyramid_[current_].sampled.at(size_t(level)); }
 
   // Upper bound of the dispatches one record_pair / record_frame records (to size a FrameRing's
   // descriptor pools on devices without push descriptors).
@@ -172,7 +175,7 @@ class TvL1Flow {
 
  private:
   struct Pyramid {
-    std::vector<gpu::Buffer> image, grad_x, grad_y;
+    std::vector<gpu::Buffer> image, sampled;  // sampled: (I, Ix, Iy, 0), written where gradients are needed
   };
   // The solver's state, packed per pixel: u = (u1, u2), p = (p11, p12, p21, p22).
   struct Level {
