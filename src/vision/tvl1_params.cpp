@@ -21,7 +21,7 @@ TvL1Params TvL1Params::preset(std::string_view name) {
     // Warps of at most 20 steps: 2 at the finest scale, 3 at the next, 5 at every coarser one; the
     // stopping rule tested every 5 steps; the dual variable carried up the pyramid; a 5x5 median after
     // each warp. Within 2% of IPOL's error for about 35% of its work, saved at the expensive scales.
-    p.warps = {2, 3, 5};
+    p.warps = {2, 3, 3};
     p.iterations = {20};
     p.check_every = 5;
     p.warm_dual = true;
