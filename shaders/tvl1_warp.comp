@@ -30,11 +30,12 @@ void main() {
   const int i = q.y * w + q.x;
   const vec2 f = imageLoad(u, i).xy;
   const float x = float(q.x) + f.x, y = float(q.y) + f.y;
-  if (kBorderMask && !(x >= 0.0 && x <= float(w - 1) && y >= 0.0 && y <= float(h - 1))) {
-    imageStore(terms, i, vec4(0.0));
-    return;
+  // One store for both outcomes: on lavapipe every store site costs a per-lane loop, taken or not.
+  vec4 out_terms = vec4(0.0);
+  if (!kBorderMask || (x >= 0.0 && x <= float(w - 1) && y >= 0.0 && y <= float(h - 1))) {
+    const Taps t = sample_taps(kBicubic, x, y, w, h, w);
+    const vec3 s = TVL1_SAMPLE_V(kBicubic, i1, t).xyz;  // (I1, I1x, I1y) at x + u
+    out_terms = vec4(s.y, s.z, s.x - s.y * f.x - s.z * f.y - imageLoad(i0, i).x, 0.0);
   }
-  const Taps t = sample_taps(kBicubic, x, y, w, h, w);
-  const vec3 s = TVL1_SAMPLE_V(kBicubic, i1, t).xyz;  // (I1, I1x, I1y) at x + u
-  imageStore(terms, i, vec4(s.y, s.z, s.x - s.y * f.x - s.z * f.y - imageLoad(i0, i).x, 0.0));
+  imageStore(terms, i, out_terms);
 }

@@ -18,9 +18,10 @@ const std::vector<std::string>& TvL1Params::preset_names() {
 TvL1Params TvL1Params::preset(std::string_view name) {
   TvL1Params p;  // the model, the pyramid and the stopping rule of the IPOL reference
   if (name == "quality") {
-    // Warps of at most 20 steps: 2 at the finest scale, 3 at the next, 5 at every coarser one; the
-    // stopping rule tested every 5 steps; the dual variable carried up the pyramid; a 5x5 median after
-    // each warp. Within 2% of IPOL's error for about 35% of its work, saved at the expensive scales.
+    // Warps of at most 20 steps: 2 at the finest scale, 3 at every coarser one (5 there changed no
+    // error); the stopping rule tested every 5 steps; the dual variable carried up the pyramid; a 5x5
+    // median after each warp. Within 2% of IPOL's error for about 30% of its work, saved at the
+    // expensive scales.
     p.warps = {2, 3, 3};
     p.iterations = {20};
     p.check_every = 5;
@@ -29,9 +30,10 @@ TvL1Params TvL1Params::preset(std::string_view name) {
     return p;
   }
   if (name == "fast") {
-    // A fixed schedule: one warp of 15 steps at the finest scale, two of 20 at coarser ones.
+    // A fixed schedule: one warp at the finest scale, two at coarser ones, 15 steps each (20 below the
+    // finest scale took 8% more time for 0.1% of Grove3's error).
     p.warps = {1, 2};
-    p.iterations = {15, 20};
+    p.iterations = {15};
     p.check_every = 0;
     p.warm_dual = true;
     p.median_radius = 1;
