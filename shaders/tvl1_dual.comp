@@ -1,5 +1,6 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
+#include "tvl1_steps.glsl"
 // TV-L1 dual step (Chambolle's projection, as in IPOL tvl1flow_lib.c), one pixel per invocation, in
 // place on p: for each flow component d,
 //   grad u_d = forward differences (0 on the last column / row)
@@ -31,7 +32,5 @@ void main() {
   vec2 dx = vec2(0.0), dy = vec2(0.0);  // forward differences of (u1, u2) along x and y
   if (q.x < w - 1) dx = imageLoad(u, i + 1).xy - a;
   if (q.y < h - 1) dy = imageLoad(u, i + w).xy - a;
-  const float n1 = 1.0 + pc.taut * sqrt(dx.x * dx.x + dy.x * dy.x);
-  const float n2 = 1.0 + pc.taut * sqrt(dx.y * dx.y + dy.y * dy.y);
-  p_out[i] = (imageLoad(p, i) + pc.taut * vec4(dx.x, dy.x, dx.y, dy.y)) / vec4(n1, n1, n2, n2);
+  p_out[i] = tvl1_dual_p(imageLoad(p, i), dx, dy, pc.taut);
 }

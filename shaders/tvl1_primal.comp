@@ -1,6 +1,7 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
 #extension GL_KHR_shader_subgroup_arithmetic : require
+#include "tvl1_steps.glsl"
 // TV-L1 primal step (Zach, Pock, Bischof 2007; IPOL tvl1flow_lib.c, Sanchez et al. 2013), one pixel per
 // invocation, in place on u:
 //   rho = rho_c + g . u                          (the data residual linearised at this warp's flow)
@@ -47,20 +48,8 @@ void main() {
     if (q.x > 0) div -= imageLoad(p, i - 1).xz;
     if (q.y < h - 1) div += pi.yw;
     if (q.y > 0) div -= imageLoad(p, i - w).yw;
-    const vec4 t = imageLoad(terms, i);
-    const vec2 g = t.xy;
-    const float g2 = g.x * g.x + g.y * g.y;
     const vec2 a = imageLoad(u, i).xy;
-    const float rho = t.z + g.x * a.x + g.y * a.y;
-    vec2 d = vec2(0.0);
-    if (rho < -pc.lt * g2) {
-      d = pc.lt * g;
-    } else if (rho > pc.lt * g2) {
-      d = -pc.lt * g;
-    } else if (g2 >= 1e-10) {
-      d = (-rho / g2) * g;
-    }
-    const vec2 b = a + d + pc.theta * div;
+    const vec2 b = tvl1_primal_u(a, imageLoad(terms, i), div, pc.lt, pc.theta);
     imageStore(u, i, vec4(b, 0.0, 0.0));
     change = (b.x - a.x) * (b.x - a.x) + (b.y - a.y) * (b.y - a.y);
   }

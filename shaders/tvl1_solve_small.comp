@@ -1,5 +1,6 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
+#include "tvl1_steps.glsl"
 // All the inner iterations of one TV-L1 warp on a small pyramid level in a single workgroup (2D, a power
 // of two in all): each iteration is tvl1_primal.comp then tvl1_dual.comp over the whole level (invocation
 // (lx, ly) takes the pixels (lx + i sx, ly + j sy) for a workgroup of sx x sy), with a workgroup barrier
@@ -52,20 +53,8 @@ void main() {
       if (x > 0) div -= imageLoad(p, i - 1).xz;
       if (y < h - 1) div += pi.yw;
       if (y > 0) div -= imageLoad(p, i - w).yw;
-      const vec4 t = imageLoad(terms, i);
-      const vec2 g = t.xy;
-      const float g2 = g.x * g.x + g.y * g.y;
       const vec2 a = imageLoad(u, i).xy;
-      const float rho = t.z + g.x * a.x + g.y * a.y;
-      vec2 d = vec2(0.0);
-      if (rho < -pc.lt * g2) {
-        d = pc.lt * g;
-      } else if (rho > pc.lt * g2) {
-        d = -pc.lt * g;
-      } else if (g2 >= 1e-10) {
-        d = (-rho / g2) * g;
-      }
-      const vec2 b = a + d + pc.theta * div;
+      const vec2 b = tvl1_primal_u(a, imageLoad(terms, i), div, pc.lt, pc.theta);
       imageStore(u, i, vec4(b, 0.0, 0.0));
       change += (b.x - a.x) * (b.x - a.x) + (b.y - a.y) * (b.y - a.y);
     }
@@ -79,9 +68,7 @@ void main() {
       vec2 dx = vec2(0.0), dy = vec2(0.0);
       if (x < w - 1) dx = imageLoad(u, i + 1).xy - a;
       if (y < h - 1) dy = imageLoad(u, i + w).xy - a;
-      const float n1 = 1.0 + pc.taut * sqrt(dx.x * dx.x + dy.x * dy.x);
-      const float n2 = 1.0 + pc.taut * sqrt(dx.y * dx.y + dy.y * dy.y);
-      imageStore(p, i, (imageLoad(p, i) + pc.taut * vec4(dx.x, dy.x, dx.y, dy.y)) / vec4(n1, n1, n2, n2));
+      imageStore(p, i, tvl1_dual_p(imageLoad(p, i), dx, dy, pc.taut));
     }
     // p written above, read at neighbouring pixels by the next primal half
     memoryBarrierImage();

@@ -56,6 +56,7 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   for (int check = 0; check < 2; ++check)
     primal_[check] = kernel(ctx, ShaderId::tvl1_primal, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
   dual_ = kernel(ctx, ShaderId::tvl1_dual, 3, sizeof(Tvl1DualPush), kLocal2d);
+  dual_primal_ = kernel(ctx, ShaderId::tvl1_dual_primal, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
   warp_ = kernel(ctx, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
   gradient_ = kernel(ctx, ShaderId::tvl1_gradient, 2, sizeof(SizePush), kLocal2d);
   gate_ = kernel(ctx, ShaderId::tvl1_gate, 3, sizeof(Tvl1GatePush), kLocal1d);
@@ -131,6 +132,14 @@ void TvL1Ops::dual(CommandList& cmd, const Buffer& u, const Buffer& p, int width
   else cmd.dispatch(dual_, {u, p, p}, groups(width, height), push);
 }
 
+void TvL1Ops::dual_primal(CommandList& cmd, const Buffer& u_in, const Buffer& p_in, const Buffer& terms,
+                          const Buffer& u_out, const Buffer& p_out, int width, int height, double lambda, double theta,
+                          double tau) const {
+  const Tvl1DualPrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta),
+                                static_cast<float>(tau / theta)};
+  cmd.dispatch(dual_primal_, {u_in, p_in, terms, u_out, p_out}, groups(width, height), push);
+}
+
 void TvL1Ops::gate(CommandList& cmd, const Buffer& partials, const Buffer& args, const Buffer& counters,
                    const Tvl1GatePush& push) const {
   cmd.dispatch(gate_, {partials, args, counters}, {1, 1, 1}, push);
@@ -179,6 +188,13 @@ TvL1Flow::TvL1Flow(gpu::Context& ctx, const ImageOps& ops, int width, int height
   tmp_a_ = floats(ctx, sizes_[0]);
   tmp_b_ = floats(ctx, sizes_[0]);
   median_tmp_ = floats(ctx, sizes_[0], 2);
+  // Fused steps (fixed schedules, levels of at most kFusedLevelPixels) ping-pong with these.
+  const auto fused = std::find_if(sizes_.begin(), sizes_.end(),
+                                  [](const LevelSize& l) { return l.pixels() <= TvL1Ops::kFusedLevelPixels; });
+  if (params_.check_every == 0 && fused != sizes_.end()) {
+    swap_u_ = floats(ctx, *fused, 2);
+    swap_p_ = floats(ctx, *fused, 4);
+  }
   out_u_ = floats(ctx, sizes_[0]);
   out_v_ = floats(ctx, sizes_[0]);
   partials_ = Buffer(ctx, TvL1Ops::partials_count(width, height) * sizeof(float));
@@ -370,6 +386,10 @@ void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const int n = params_.iterations_at(s), k = params_.check_every;
+  if (k == 0 && w * h <= TvL1Ops::kFusedLevelPixels) {
+    record_fixed_iterations(cmd, s);
+    return;
+  }
   const gpu::Groups groups = tvl1_.groups(w, h);
   const Indirect indirect{&args_, vk::DeviceSize(s) * 4 * sizeof(uint32_t)};
   const Indirect* gated = k > 0 ? &indirect : nullptr;
@@ -400,6 +420,39 @@ void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
       cmd.barrier(Hazard::ComputeToIndirect);
     }
   }
+}
+
+// A fixed schedule of n steps as: primal, then n - 1 fused (dual, next primal) steps ping-ponging
+// between the level's (u, p) and the swap buffers, then the last dual: n + 1 dispatches instead of 2n,
+// the same steps in the same order. An even number of fused steps ends the state back in the level's
+// buffers; when n - 1 is odd, the first step runs as the two plain kernels.
+void TvL1Flow::record_fixed_iterations(CommandList& cmd, int s) {
+  Level& l = level_[size_t(s)];
+  const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
+  const int n = params_.iterations_at(s);
+  const double lambda = params_.lambda, theta = params_.theta, tau = params_.tau;
+  const int fused = (n - 1) % 2 == 0 ? n - 1 : n - 2;
+  tvl1_.primal(cmd, l.u, l.p, terms_, partials_, w, h, lambda, theta, false);
+  // u written by the primal step, read by the next step
+  cmd.barrier(Hazard::ComputeToCompute);
+  if (fused < n - 1) {
+    tvl1_.dual(cmd, l.u, l.p, w, h, tau, theta);
+    // p written by the dual step, read by the primal step
+    cmd.barrier(Hazard::ComputeToCompute);
+    tvl1_.primal(cmd, l.u, l.p, terms_, partials_, w, h, lambda, theta, false);
+    // u written by the primal step, read by the fused steps or the last dual
+    cmd.barrier(Hazard::ComputeToCompute);
+  }
+  for (int j = 0; j < fused; ++j) {
+    const bool out = j % 2 == 0;  // this step writes the swap buffers
+    tvl1_.dual_primal(cmd, out ? l.u : swap_u_, out ? l.p : swap_p_, terms_, out ? swap_u_ : l.u,
+                      out ? swap_p_ : l.p, w, h, lambda, theta, tau);
+    // (u, p) written by this step, read by the next (and the buffers it read are written next)
+    cmd.barrier(Hazard::ComputeToCompute);
+  }
+  tvl1_.dual(cmd, l.u, l.p, w, h, tau, theta);
+  // p written by the last dual step, read by the median, the next warp or the upsampling
+  cmd.barrier(Hazard::ComputeToCompute);
 }
 
 std::vector<int> TvL1Flow::iterations() const {

@@ -30,10 +30,11 @@ TvL1Params TvL1Params::preset(std::string_view name) {
     return p;
   }
   if (name == "fast") {
-    // A fixed schedule: one warp at the finest scale, two at coarser ones, 15 steps each (20 below the
-    // finest scale took 8% more time for 0.1% of Grove3's error).
+    // A fixed schedule: one warp of 15 steps at the finest scale, two of 20 at coarser ones. (15 below
+    // the finest scale too saved 8% of the time for 0.1% of Grove3's error, but the flow-grid pathway,
+    // which runs this preset between keyframes, then missed the goal from 3 of its 20 sweep starts.)
     p.warps = {1, 2};
-    p.iterations = {15};
+    p.iterations = {15, 20};
     p.check_every = 0;
     p.warm_dual = true;
     p.median_radius = 1;

@@ -247,6 +247,37 @@ TEST_F(Tvl1Stages, PrimalAndDualStepsMatchReference) {
   }
 }
 
+// The fused dual-then-primal step of the fixed schedules: from random (u, p) and terms (masked pixels
+// included) into the other buffers of a ping-pong, against the reference's dual step then primal step;
+// the input buffers are left as they were. Bounds as for the plain steps.
+TEST_F(Tvl1Stages, FusedDualPrimalStepMatchesReference) {
+  for (auto [w, h] : test::kAwkwardSizes) {
+    SCOPED_TRACE(testing::Message() << w << "x" << h);
+    ImageF u1 = test::random_image(w, h, 13, -3.0f, 3.0f), u2 = test::random_image(w, h, 14, -3.0f, 3.0f);
+    ref::DualState p = random_dual(w, h, 21);
+    ref::WarpTerms t{test::random_image(w, h, 33, -20.0f, 20.0f), test::random_image(w, h, 34, -20.0f, 20.0f),
+                     test::random_image(w, h, 35, -40.0f, 40.0f)};
+    for (size_t i = 0; i < t.ix.size(); i += 7) t.ix[i] = t.iy[i] = t.rho[i] = 0.0f;  // masked pixels
+    const double lambda = 0.15, theta = 0.3, tau = 0.25;
+    const std::vector<float> u_in = pack({&u1, &u2}), p_in = pack({&p.p11, &p.p12, &p.p21, &p.p22});
+    Buffer bu = to_gpu(u_in), bp = to_gpu(p_in), bt = to_gpu(pack({&t.ix, &t.iy, &t.rho, &t.rho}));
+    Buffer bu2 = to_gpu(std::vector<float>(u_in.size(), 0.0f)), bp2 = to_gpu(std::vector<float>(p_in.size(), 0.0f));
+    ctx().submit_and_wait(
+        [&](gpu::CommandList& cmd) { ops().dual_primal(cmd, bu, bp, bt, bu2, bp2, w, h, lambda, theta, tau); });
+    ref::tvl1_dual(u1, u2, p, tau, theta);
+    ref::tvl1_primal(u1, u2, p, t, lambda, theta);
+    const auto gu = from_gpu(bu2, u_in.size()), gp = from_gpu(bp2, p_in.size());
+    EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 0), u1, {1e-4, 1e-6}));
+    EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 1), u2, {1e-4, 1e-6}));
+    for (size_t k = 0; k < 4; ++k) {
+      const ImageF& want = k == 0 ? p.p11 : k == 1 ? p.p12 : k == 2 ? p.p21 : p.p22;
+      EXPECT_TRUE(test::images_near(plane(gp, w, h, 4, k), want, {1e-6, 1e-6})) << "p component " << k;
+    }
+    EXPECT_EQ(from_gpu(bu, u_in.size()), u_in);
+    EXPECT_EQ(from_gpu(bp, p_in.size()), p_in);
+  }
+}
+
 // Many steps in a row stay with the reference (no drift): 50 primal-dual iterations at 127x129.
 TEST_F(Tvl1Stages, FiftyIterationsStayWithReference) {
   const int w = 127, h = 129;

@@ -41,6 +41,11 @@ struct Tvl1DualPush {
   float taut;
 };
 static_assert(sizeof(Tvl1DualPush) == 12);
+struct Tvl1DualPrimalPush {
+  int32_t width, height;
+  float lt, theta, taut;
+};
+static_assert(sizeof(Tvl1DualPrimalPush) == 20);
 struct Tvl1GatePush {
   int32_t mode, count;
   float threshold;
@@ -107,6 +112,15 @@ class TvL1Ops {
               const Indirect* indirect = nullptr) const;
   void dual(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, int width, int height, double tau,
             double theta, const Indirect* indirect = nullptr) const;
+  // A dual step then the next primal step in one dispatch, from (u_in, p_in) to (u_out, p_out) (four
+  // distinct buffers), for schedules without the stopping rule, on levels of at most kFusedLevelPixels:
+  // on lavapipe (per step, plain kernels against fused, dispatch and barrier included) 160x120 0.45
+  // against 0.38 ms, 320x240 1.26 to 1.39 against 1.35 to 1.53, 1024x436 5.8 to 7.1 against 5.8 to 8.3:
+  // the saved dispatch outweighs the extra loads only on small levels.
+  static constexpr int kFusedLevelPixels = 40000;
+  void dual_primal(gpu::CommandList& cmd, const gpu::Buffer& u_in, const gpu::Buffer& p_in, const gpu::Buffer& terms,
+                   const gpu::Buffer& u_out, const gpu::Buffer& p_out, int width, int height, double lambda,
+                   double theta, double tau) const;
   void gate(gpu::CommandList& cmd, const gpu::Buffer& partials, const gpu::Buffer& args, const gpu::Buffer& counters,
             const Tvl1GatePush& push) const;
   // Every inner iteration of one warp (stopping rule included) in one single-workgroup dispatch, for
@@ -123,7 +137,7 @@ class TvL1Ops {
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
-  gpu::Kernel primal_[2], dual_, warp_, gradient_, gate_, minmax_[2], median_, upsample_u_, upsample_p_, unpack_;
+  gpu::Kernel primal_[2], dual_, dual_primal_, warp_, gradient_, gate_, minmax_[2], median_, upsample_u_, upsample_p_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
@@ -185,6 +199,7 @@ class TvL1Flow {
   void record_solve(gpu::CommandList& cmd, bool warm);
   void record_warp(gpu::CommandList& cmd, int level, int warp_index);
   void record_iterations(gpu::CommandList& cmd, int level, int warp_index);
+  void record_fixed_iterations(gpu::CommandList& cmd, int level);
 
   gpu::Context& ctx_;
   const ImageOps& ops_;
@@ -201,6 +216,7 @@ class TvL1Flow {
   gpu::Buffer terms_;               // per-warp terms (I1wx, I1wy, rho_c, 0), full size, used at each level's
   gpu::Buffer tmp_a_, tmp_b_;       // blur scratch
   gpu::Buffer median_tmp_;          // median output (packed u)
+  gpu::Buffer swap_u_, swap_p_;     // the other half of the ping-pong of fused steps (largest fused level)
   gpu::Buffer out_u_, out_v_;       // the planar full-resolution flow
   gpu::Buffer partials_;            // per-workgroup sums of squared change
   gpu::Buffer args_;                // indirect dispatch arguments, 4 uints per level
