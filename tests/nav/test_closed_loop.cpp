@@ -61,5 +61,19 @@ TEST_F(ClosedLoop, FlowGridReachesTheGoalFromTheNominalStart) {
   EXPECT_GE(r.confident_frames, 6) << r.stopped;
 }
 
+// Two of the 20-start sweep's starts turned about 30 degrees away (runs 3 and 8 of `mrnav sim sweep
+// --pathway flow-grid`, exactly as the sweep makes them): the ones that failed first when the fast
+// preset lost 5 steps per warp below its finest scale (one lost the goal, one stalled 0.03 m from its
+// estimate), while the nominal start above still passed.
+TEST_F(ClosedLoop, FlowGridReachesTheGoalFromTurnedSweepStarts) {
+  const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
+  const std::vector<Pose2> starts = sweep_starts(s, 20, 1.0, 30.0, 1);
+  ASSERT_EQ(starts.size(), 20u);
+  for (const int k : {3, 8}) {
+    SCOPED_TRACE(testing::Message() << "sweep run " << k);
+    expect_reached(run("flow-grid", 320, 240, &starts[size_t(k - 1)]));
+  }
+}
+
 }  // namespace
 }  // namespace mrnav::nav
