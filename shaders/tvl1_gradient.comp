@@ -1,8 +1,8 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
-// The TV-L1 pyramid's per-level sample image: dst = (I, Ix, Iy, 0) per pixel, with the gradient of
-// gradient.comp (IPOL's centered_gradient: interior (I[x+1] - I[x-1]) / 2, one-sided half differences
-// on the border rows and columns, 0 on a 1-wide axis). Packed so that the warp (tvl1_warp.comp) reads
+#include "image.glsl"
+// The TV-L1 pyramid's per-level sample image: dst = (I, Ix, Iy, 0) per pixel, the gradient as
+// gradient.comp's (image.glsl's MRNAV_CENTRAL_GRADIENT, IPOL's centered_gradient). Packed so that the warp (tvl1_warp.comp) reads
 // each bicubic tap of I1 and its gradient with one load instead of three: on lavapipe a texel load
 // costs about the same for one channel as for four.
 // CPU reference: the image itself and vision::ref::gradient.
@@ -16,16 +16,10 @@ layout(push_constant) uniform Push {
   int height;
 } pc;
 
-float S(int i) { return imageLoad(src, i).x; }
-
 void main() {
   const ivec2 p = ivec2(gl_GlobalInvocationID.xy);
   const int w = pc.width, h = pc.height;
   if (p.x >= w || p.y >= h) return;
   const int i = p.y * w + p.x;
-  const int xl = max(p.x - 1, 0), xr = min(p.x + 1, w - 1);
-  const int yu = max(p.y - 1, 0), yd = min(p.y + 1, h - 1);
-  const float gx = 0.5 * (S(p.y * w + xr) - S(p.y * w + xl));
-  const float gy = 0.5 * (S(yd * w + p.x) - S(yu * w + p.x));
-  imageStore(dst, i, vec4(S(i), gx, gy, 0.0));
+  imageStore(dst, i, vec4(imageLoad(src, i).x, MRNAV_CENTRAL_GRADIENT(src, p, w, h), 0.0));
 }

@@ -20,6 +20,15 @@ float cubic(float v0, float v1, float v2, float v3, float t) {
   return v1 + 0.5 * t * (v2 - v0 + t * (2.0 * v0 - 5.0 * v1 + 4.0 * v2 - v3 + t * (3.0 * (v1 - v2) + v3 - v0)));
 }
 
+// The IPOL reference's centered_gradient at pixel P (ivec2) of a row-major W x H image in the r32f
+// texel buffer BUF: interior (I[x+1] - I[x-1]) / 2, one-sided half differences on the border rows and
+// columns, 0 on a 1-wide axis. A vec2 (Ix, Iy). CPU twin: vision::ref::gradient.
+#define MRNAV_CENTRAL_GRADIENT(BUF, P, W, H)                                                          \
+  (0.5 * vec2(imageLoad(BUF, (P).y * (W) + min((P).x + 1, (W) - 1)).x -                              \
+                  imageLoad(BUF, (P).y * (W) + max((P).x - 1, 0)).x,                                  \
+              imageLoad(BUF, min((P).y + 1, (H) - 1) * (W) + (P).x).x -                               \
+                  imageLoad(BUF, max((P).y - 1, 0) * (W) + (P).x).x))
+
 // BUF: an r32f texel buffer (imageBuffer) of a row-major w x h image.
 #define MRNAV_DEFINE_SAMPLERS(NAME, BUF)                                                        \
   float NAME##_at(int x, int y, int w, int h) {                                                 \

@@ -69,6 +69,35 @@ ref::DualState random_dual(int w, int h, uint32_t seed) {
   return p;
 }
 
+// A random solver state for one step: flow u, dual p and warp terms (every seventh pixel masked: zero
+// terms), u from seeds seed_u, seed_u + 1, p from seed_p on, the terms from seed_t on.
+struct StepState {
+  ImageF u1, u2;
+  ref::DualState p;
+  ref::WarpTerms t;
+  std::vector<float> packed_u() const { return pack({&u1, &u2}); }
+  std::vector<float> packed_p() const { return pack({&p.p11, &p.p12, &p.p21, &p.p22}); }
+  std::vector<float> packed_terms() const { return pack({&t.ix, &t.iy, &t.rho, &t.rho}); }
+};
+StepState random_step_state(int w, int h, uint32_t seed_u, uint32_t seed_p, uint32_t seed_t) {
+  StepState st{test::random_image(w, h, seed_u, -3.0f, 3.0f), test::random_image(w, h, seed_u + 1, -3.0f, 3.0f),
+               random_dual(w, h, seed_p),
+               {test::random_image(w, h, seed_t, -20.0f, 20.0f), test::random_image(w, h, seed_t + 1, -20.0f, 20.0f),
+                test::random_image(w, h, seed_t + 2, -40.0f, 40.0f)}};
+  for (size_t i = 0; i < st.t.ix.size(); i += 7) st.t.ix[i] = st.t.iy[i] = st.t.rho[i] = 0.0f;
+  return st;
+}
+// GPU u and p (packed) against the reference state after the same steps. u changes by at most
+// l |g| + 4 theta per step: 1e-4 absolute covers float rounding of those terms; p stays in [-1, 1]: 1e-6.
+void expect_step_state_near(const std::vector<float>& gu, const std::vector<float>& gp, int w, int h,
+                            const StepState& want) {
+  EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 0), want.u1, {1e-4, 1e-6}));
+  EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 1), want.u2, {1e-4, 1e-6}));
+  const ImageF* p[4] = {&want.p.p11, &want.p.p12, &want.p.p21, &want.p.p22};
+  for (size_t k = 0; k < 4; ++k)
+    EXPECT_TRUE(test::images_near(plane(gp, w, h, 4, k), *p[k], {1e-6, 1e-6})) << "p component " << k;
+}
+
 // Joint min/max in two passes, then the normalisation (a one-tap blur with the range): exact min, gain
 // to float rounding, and normalised values (0..255) to 2e-4.
 TEST_F(Tvl1Stages, JointRangeAndNormalizeMatchReference) {
@@ -211,19 +240,13 @@ TEST_F(Tvl1Stages, PackedGradientMatchesReference) {
 
 // One primal step and one dual step from random states, including pixels with no data term
 // (zero terms) and each branch of the threshold; the per-subgroup partial sums add up to the
-// reference's sum of squared changes. u changes by at most l |g| + 4 theta: 1e-4 absolute covers float
-// rounding of those terms; p stays in [-1, 1]: 1e-6.
+// reference's sum of squared changes. Bounds: expect_step_state_near.
 TEST_F(Tvl1Stages, PrimalAndDualStepsMatchReference) {
   for (auto [w, h] : test::kAwkwardSizes) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
-    ImageF u1 = test::random_image(w, h, 11, -3.0f, 3.0f), u2 = test::random_image(w, h, 12, -3.0f, 3.0f);
-    ref::DualState p = random_dual(w, h, 20);
-    ref::WarpTerms t{test::random_image(w, h, 30, -20.0f, 20.0f), test::random_image(w, h, 31, -20.0f, 20.0f),
-                     test::random_image(w, h, 32, -40.0f, 40.0f)};
-    for (size_t i = 0; i < t.ix.size(); i += 7) t.ix[i] = t.iy[i] = t.rho[i] = 0.0f;  // masked pixels
+    StepState st = random_step_state(w, h, 11, 20, 30);
     const double lambda = 0.15, theta = 0.3, tau = 0.25;
-    Buffer bu = to_gpu(pack({&u1, &u2})), bp = to_gpu(pack({&p.p11, &p.p12, &p.p21, &p.p22}));
-    Buffer bt = to_gpu(pack({&t.ix, &t.iy, &t.rho, &t.rho}));
+    Buffer bu = to_gpu(st.packed_u()), bp = to_gpu(st.packed_p()), bt = to_gpu(st.packed_terms());
     const size_t slots = TvL1Ops::partials_count(w, h);
     Buffer partials = to_gpu(std::vector<float>(slots, 0.0f));
     ctx().submit_and_wait([&](gpu::CommandList& cmd) {
@@ -232,15 +255,10 @@ TEST_F(Tvl1Stages, PrimalAndDualStepsMatchReference) {
       cmd.barrier(gpu::Hazard::ComputeToCompute);
       ops().dual(cmd, bu, bp, w, h, tau, theta);
     });
-    const double change = ref::tvl1_primal(u1, u2, p, t, lambda, theta);
-    ref::tvl1_dual(u1, u2, p, tau, theta);
-    const auto gu = from_gpu(bu, size_t(w) * size_t(h) * 2), gp = from_gpu(bp, size_t(w) * size_t(h) * 4);
-    EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 0), u1, {1e-4, 1e-6}));
-    EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 1), u2, {1e-4, 1e-6}));
-    for (size_t k = 0; k < 4; ++k) {
-      const ImageF& want = k == 0 ? p.p11 : k == 1 ? p.p12 : k == 2 ? p.p21 : p.p22;
-      EXPECT_TRUE(test::images_near(plane(gp, w, h, 4, k), want, {1e-6, 1e-6})) << "p component " << k;
-    }
+    const double change = ref::tvl1_primal(st.u1, st.u2, st.p, st.t, lambda, theta);
+    ref::tvl1_dual(st.u1, st.u2, st.p, tau, theta);
+    expect_step_state_near(from_gpu(bu, size_t(w) * size_t(h) * 2), from_gpu(bp, size_t(w) * size_t(h) * 4), w, h,
+                           st);
     double sum = 0.0;
     for (float s : from_gpu(partials, slots)) sum += s;
     EXPECT_NEAR(sum, change, 1e-4 * change + 1e-6);
@@ -253,26 +271,16 @@ TEST_F(Tvl1Stages, PrimalAndDualStepsMatchReference) {
 TEST_F(Tvl1Stages, FusedDualPrimalStepMatchesReference) {
   for (auto [w, h] : test::kAwkwardSizes) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
-    ImageF u1 = test::random_image(w, h, 13, -3.0f, 3.0f), u2 = test::random_image(w, h, 14, -3.0f, 3.0f);
-    ref::DualState p = random_dual(w, h, 21);
-    ref::WarpTerms t{test::random_image(w, h, 33, -20.0f, 20.0f), test::random_image(w, h, 34, -20.0f, 20.0f),
-                     test::random_image(w, h, 35, -40.0f, 40.0f)};
-    for (size_t i = 0; i < t.ix.size(); i += 7) t.ix[i] = t.iy[i] = t.rho[i] = 0.0f;  // masked pixels
+    StepState st = random_step_state(w, h, 13, 21, 33);
     const double lambda = 0.15, theta = 0.3, tau = 0.25;
-    const std::vector<float> u_in = pack({&u1, &u2}), p_in = pack({&p.p11, &p.p12, &p.p21, &p.p22});
-    Buffer bu = to_gpu(u_in), bp = to_gpu(p_in), bt = to_gpu(pack({&t.ix, &t.iy, &t.rho, &t.rho}));
+    const std::vector<float> u_in = st.packed_u(), p_in = st.packed_p();
+    Buffer bu = to_gpu(u_in), bp = to_gpu(p_in), bt = to_gpu(st.packed_terms());
     Buffer bu2 = to_gpu(std::vector<float>(u_in.size(), 0.0f)), bp2 = to_gpu(std::vector<float>(p_in.size(), 0.0f));
     ctx().submit_and_wait(
         [&](gpu::CommandList& cmd) { ops().dual_primal(cmd, bu, bp, bt, bu2, bp2, w, h, lambda, theta, tau); });
-    ref::tvl1_dual(u1, u2, p, tau, theta);
-    ref::tvl1_primal(u1, u2, p, t, lambda, theta);
-    const auto gu = from_gpu(bu2, u_in.size()), gp = from_gpu(bp2, p_in.size());
-    EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 0), u1, {1e-4, 1e-6}));
-    EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 1), u2, {1e-4, 1e-6}));
-    for (size_t k = 0; k < 4; ++k) {
-      const ImageF& want = k == 0 ? p.p11 : k == 1 ? p.p12 : k == 2 ? p.p21 : p.p22;
-      EXPECT_TRUE(test::images_near(plane(gp, w, h, 4, k), want, {1e-6, 1e-6})) << "p component " << k;
-    }
+    ref::tvl1_dual(st.u1, st.u2, st.p, tau, theta);
+    ref::tvl1_primal(st.u1, st.u2, st.p, st.t, lambda, theta);
+    expect_step_state_near(from_gpu(bu2, u_in.size()), from_gpu(bp2, p_in.size()), w, h, st);
     EXPECT_EQ(from_gpu(bu, u_in.size()), u_in);
     EXPECT_EQ(from_gpu(bp, p_in.size()), p_in);
   }
