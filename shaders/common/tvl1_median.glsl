@@ -1,4 +1,4 @@
-// Median selection networks for tvl1_median.comp: the compare-exchanges of Batcher's odd-even merge
+// Median selection networks for tvl1_median.comp and tvl1_dual_median.comp: the compare-exchanges of Batcher's odd-even merge
 // sort for 16 (32) inputs with the 7 (7) missing inputs taken as +infinity, pruned backwards to those the
 // middle output depends on; checked against sorting on random inputs. On the variables v[0..n-1]:
 //   CX(a, b): v[a], v[b] = min, max;   MN(a, b): v[a] = min only;   MX(a, b): v[b] = max only.
@@ -27,5 +27,36 @@
   CX(23,24) MX(0,16) MX(1,17) MX(2,18) MX(3,19) MX(4,20) MX(5,21) MN(6,22) MN(7,23) MN(8,24) \
   MX(8,16) MX(9,17) MN(10,18) MN(11,19) MN(12,20) MN(13,21) MX(6,10) MX(7,11) MN(12,16) MN(13,17) \
   MX(10,12) MN(11,13) MX(11,12)
+
+// The median of both flow components over the (2 kRadius + 1)^2 window at q (kRadius 1 or 2), taps
+// clamped to the image, from the rg32f texel buffer named by TVL1_MEDIAN_SRC (both declared before the
+// include). The loads are written out with constant indices so that the window lives in registers.
+#ifdef TVL1_MEDIAN_SRC
+vec2 tvl1_median_at(ivec2 q, int w, int h) {
+  // Clamped column and row offsets of the window.
+  const int xm2 = clamp(q.x - 2, 0, w - 1), xm1 = clamp(q.x - 1, 0, w - 1), x0 = q.x;
+  const int xp1 = min(q.x + 1, w - 1), xp2 = min(q.x + 2, w - 1);
+  const int ym2 = clamp(q.y - 2, 0, h - 1) * w, ym1 = clamp(q.y - 1, 0, h - 1) * w, y0 = q.y * w;
+  const int yp1 = min(q.y + 1, h - 1) * w, yp2 = min(q.y + 2, h - 1) * w;
+#define S(I) imageLoad(TVL1_MEDIAN_SRC, I).xy
+  if (kRadius == 1) {
+    vec2 v[9];
+    v[0] = S(ym1 + xm1), v[1] = S(ym1 + x0), v[2] = S(ym1 + xp1);
+    v[3] = S(y0 + xm1), v[4] = S(y0 + x0), v[5] = S(y0 + xp1);
+    v[6] = S(yp1 + xm1), v[7] = S(yp1 + x0), v[8] = S(yp1 + xp1);
+    MEDIAN9_NETWORK
+    return MEDIAN9_RESULT;
+  }
+  vec2 v[25];
+  v[0] = S(ym2 + xm2), v[1] = S(ym2 + xm1), v[2] = S(ym2 + x0), v[3] = S(ym2 + xp1), v[4] = S(ym2 + xp2);
+  v[5] = S(ym1 + xm2), v[6] = S(ym1 + xm1), v[7] = S(ym1 + x0), v[8] = S(ym1 + xp1), v[9] = S(ym1 + xp2);
+  v[10] = S(y0 + xm2), v[11] = S(y0 + xm1), v[12] = S(y0 + x0), v[13] = S(y0 + xp1), v[14] = S(y0 + xp2);
+  v[15] = S(yp1 + xm2), v[16] = S(yp1 + xm1), v[17] = S(yp1 + x0), v[18] = S(yp1 + xp1), v[19] = S(yp1 + xp2);
+  v[20] = S(yp2 + xm2), v[21] = S(yp2 + xm1), v[22] = S(yp2 + x0), v[23] = S(yp2 + xp1), v[24] = S(yp2 + xp2);
+  MEDIAN25_NETWORK
+  return MEDIAN25_RESULT;
+#undef S
+}
+#endif
 
 #endif

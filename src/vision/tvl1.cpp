@@ -58,12 +58,17 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   dual_ = kernel(ctx, ShaderId::tvl1_dual, 3, sizeof(Tvl1DualPush), kLocal2d);
   dual_primal_ = kernel(ctx, ShaderId::tvl1_dual_primal, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
   warp_ = kernel(ctx, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
+  warp_primal_ =
+      kernel(ctx, ShaderId::tvl1_warp_primal, 5, sizeof(Tvl1PrimalPush), kLocal2d, {bicubic, border_mask});
   gradient_ = kernel(ctx, ShaderId::tvl1_gradient, 2, sizeof(SizePush), kLocal2d);
   gate_ = kernel(ctx, ShaderId::tvl1_gate, 3, sizeof(Tvl1GatePush), kLocal1d);
   for (int f = 0; f < 2; ++f)
     minmax_[f] = kernel(ctx, ShaderId::tvl1_minmax, 4, sizeof(Tvl1CountPush), kLocal1d, {f == 1});
-  if (median_radius > 0)
+  if (median_radius > 0) {
     median_ = kernel(ctx, ShaderId::tvl1_median, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
+    dual_median_ =
+        kernel(ctx, ShaderId::tvl1_dual_median, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
+  }
   upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample_flow, 2, sizeof(ResamplePush), kLocal2d, {bicubic});
   upsample_p_ = kernel(ctx, ShaderId::tvl1_upsample_dual, 2, sizeof(ResamplePush), kLocal2d, {false});
   unpack_ = kernel(ctx, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
@@ -116,6 +121,12 @@ void TvL1Ops::warp_terms(CommandList& cmd, const Buffer& i0, const Buffer& i1, c
   cmd.dispatch(warp_, {i0, i1, u, terms}, groups(width, height), SizePush{width, height});
 }
 
+void TvL1Ops::warp_primal(CommandList& cmd, const Buffer& i0, const Buffer& i1, const Buffer& u, const Buffer& p,
+                          const Buffer& terms, int width, int height, double lambda, double theta) const {
+  cmd.dispatch(warp_primal_, {i0, i1, u, p, terms}, groups(width, height),
+               Tvl1PrimalPush{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta)});
+}
+
 void TvL1Ops::primal(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& terms, const Buffer& partials,
                      int width, int height, double lambda, double theta, bool check, const Indirect* indirect) const {
   const Tvl1PrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta)};
@@ -154,6 +165,14 @@ void TvL1Ops::median(CommandList& cmd, const Buffer& src, const Buffer& dst, int
   if (median_radius_ <= 0) throw Error("TvL1Ops::median: built without a median radius");
   cmd.dispatch(median_, {src, dst}, CommandList::cover(median_, uint32_t(width), uint32_t(height)),
                SizePush{width, height});
+}
+
+void TvL1Ops::dual_median(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& u_med, int width,
+                          int height, double tau, double theta) const {
+  if (median_radius_ <= 0) throw Error("TvL1Ops::dual_median: built without a median radius");
+  // p twice: read as a texel buffer, written as a storage buffer (see tvl1_dual_median.comp)
+  cmd.dispatch(dual_median_, {u, p, p, u_med}, groups(width, height),
+               Tvl1DualPush{width, height, static_cast<float>(tau / theta)});
 }
 
 void TvL1Ops::upsample(CommandList& cmd, int channels, const Buffer& src, int src_width, int src_height,
@@ -350,13 +369,24 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const Pyramid& p0 = pyramid_[size_t(1 - current_)];
   const Pyramid& p1 = pyramid_[size_t(current_)];
+  const bool small = w * h <= TvL1Ops::kSmallLevelPixels;
+  if (params_.check_every == 0 && !small) {
+    // A fixed schedule: the warp with the first primal step, the remaining steps, the last one with the
+    // median (record_fixed_steps).
+    tvl1_.warp_primal(cmd, p0.image[size_t(s)], p1.sampled[size_t(s)], l.u, l.p, terms_, w, h, params_.lambda,
+                      params_.theta);
+    // warp terms and u written, read by the next steps
+    cmd.barrier(Hazard::ComputeToCompute);
+    record_fixed_steps(cmd, s);
+    return;
+  }
   tvl1_.warp_terms(cmd, p0.image[size_t(s)], p1.sampled[size_t(s)], l.u, terms_, w, h);
   // warp terms written, read by the primal steps
   cmd.barrier(Hazard::ComputeToCompute);
 
   const int n = params_.iterations_at(s), k = params_.check_every;
   const float threshold = static_cast<float>(params_.epsilon * params_.epsilon * double(w) * double(h));
-  if (w * h <= TvL1Ops::kSmallLevelPixels) {
+  if (small) {
     const Tvl1SolveSmallPush push{w,
                                   h,
                                   static_cast<float>(params_.lambda * params_.theta),
@@ -382,36 +412,31 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
   }
 }
 
+// The stopping rule's schedule: up to n steps of (primal, dual), gated by indirect dispatches that the
+// gate kernel arms every check_every steps.
 void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const int n = params_.iterations_at(s), k = params_.check_every;
-  if (k == 0 && w * h <= TvL1Ops::kFusedLevelPixels) {
-    record_fixed_iterations(cmd, s);
-    return;
-  }
   const gpu::Groups groups = tvl1_.groups(w, h);
   const Indirect indirect{&args_, vk::DeviceSize(s) * 4 * sizeof(uint32_t)};
-  const Indirect* gated = k > 0 ? &indirect : nullptr;
   Tvl1GatePush gate{.mode = 0, .count = int32_t(groups.x * groups.y * TvL1Ops::partial_slots()),
                     .threshold = static_cast<float>(params_.epsilon * params_.epsilon * double(w) * double(h)),
                     .args_offset = uint32_t(s) * 4, .groups_x = groups.x, .groups_y = groups.y,
                     .counter = uint32_t(warp_index), .steps = 0};
-  if (k > 0) {
-    tvl1_.gate(cmd, partials_, args_, counters_, gate);
-    // dispatch arguments armed, read by the indirect dispatches below
-    cmd.barrier(Hazard::ComputeToIndirect);
-  }
+  tvl1_.gate(cmd, partials_, args_, counters_, gate);
+  // dispatch arguments armed, read by the indirect dispatches below
+  cmd.barrier(Hazard::ComputeToIndirect);
   int last_gate = 0;
   for (int it = 1; it <= n; ++it) {
-    const bool check = k > 0 && it % k == 0;
-    tvl1_.primal(cmd, l.u, l.p, terms_, partials_, w, h, params_.lambda, params_.theta, check, gated);
+    const bool check = it % k == 0;
+    tvl1_.primal(cmd, l.u, l.p, terms_, partials_, w, h, params_.lambda, params_.theta, check, &indirect);
     // u written by the primal step, read by the dual step
     cmd.barrier(Hazard::ComputeToCompute);
-    tvl1_.dual(cmd, l.u, l.p, w, h, params_.tau, params_.theta, gated);
+    tvl1_.dual(cmd, l.u, l.p, w, h, params_.tau, params_.theta, &indirect);
     // p written by the dual step (and partial sums by the primal), read by the next step or the gate
     cmd.barrier(Hazard::ComputeToCompute);
-    if (k > 0 && (check || it == n)) {
+    if (check || it == n) {
       gate.mode = check ? 1 : 2;
       gate.steps = uint32_t(it - last_gate);
       last_gate = it;
@@ -422,25 +447,23 @@ void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
   }
 }
 
-// A fixed schedule of n steps as: primal, then n - 1 fused (dual, next primal) steps ping-ponging
-// between the level's (u, p) and the swap buffers, then the last dual: n + 1 dispatches instead of 2n,
-// the same steps in the same order. An even number of fused steps ends the state back in the level's
-// buffers; when n - 1 is odd, the first step runs as the two plain kernels.
-void TvL1Flow::record_fixed_iterations(CommandList& cmd, int s) {
+// A fixed schedule of n steps after warp_primal() ran the first primal step: n - 1 (dual, primal) pairs,
+// then the last dual (with the median, when there is one). On levels of at most kFusedLevelPixels the
+// pairs are fused steps ping-ponging between the level's (u, p) and the swap buffers: an even number of
+// them ends the state back in the level's buffers, so when n - 1 is odd the first pair runs as the two
+// plain kernels. n + 1 dispatches in all on those levels (warp included) instead of 2n + 2.
+void TvL1Flow::record_fixed_steps(CommandList& cmd, int s) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
-  const int n = params_.iterations_at(s);
+  const int pairs = params_.iterations_at(s) - 1;
   const double lambda = params_.lambda, theta = params_.theta, tau = params_.tau;
-  const int fused = (n - 1) % 2 == 0 ? n - 1 : n - 2;
-  tvl1_.primal(cmd, l.u, l.p, terms_, partials_, w, h, lambda, theta, false);
-  // u written by the primal step, read by the next step
-  cmd.barrier(Hazard::ComputeToCompute);
-  if (fused < n - 1) {
+  const int fused = w * h > TvL1Ops::kFusedLevelPixels ? 0 : pairs % 2 == 0 ? pairs : pairs - 1;
+  for (int j = 0; j < pairs - fused; ++j) {
     tvl1_.dual(cmd, l.u, l.p, w, h, tau, theta);
     // p written by the dual step, read by the primal step
     cmd.barrier(Hazard::ComputeToCompute);
     tvl1_.primal(cmd, l.u, l.p, terms_, partials_, w, h, lambda, theta, false);
-    // u written by the primal step, read by the fused steps or the last dual
+    // u written by the primal step, read by the next step
     cmd.barrier(Hazard::ComputeToCompute);
   }
   for (int j = 0; j < fused; ++j) {
@@ -450,9 +473,19 @@ void TvL1Flow::record_fixed_iterations(CommandList& cmd, int s) {
     // (u, p) written by this step, read by the next (and the buffers it read are written next)
     cmd.barrier(Hazard::ComputeToCompute);
   }
-  tvl1_.dual(cmd, l.u, l.p, w, h, tau, theta);
-  // p written by the last dual step, read by the median, the next warp or the upsampling
-  cmd.barrier(Hazard::ComputeToCompute);
+  if (params_.median_radius == 0) {
+    tvl1_.dual(cmd, l.u, l.p, w, h, tau, theta);
+    // p written by the last dual step, read by the next warp or the upsampling
+    cmd.barrier(Hazard::ComputeToCompute);
+    return;
+  }
+  tvl1_.dual_median(cmd, l.u, l.p, median_tmp_, w, h, tau, theta);
+  // the filtered flow written, read by the copy back into u; p written, read by the next warp or the
+  // upsampling after the next barrier (the two barriers chain)
+  cmd.barrier(Hazard::ComputeToTransfer);
+  cmd.copy(median_tmp_, l.u, 2 * float_bytes(w, h));
+  // u written by the copy, read by the next warp or the upsampling
+  cmd.barrier(Hazard::TransferToCompute);
 }
 
 std::vector<int> TvL1Flow::iterations() const {

@@ -181,9 +181,29 @@ TEST_F(Tvl1Stages, JointRangeOfFlatImagesIsIdentity) {
   EXPECT_EQ(r.gain, 1.0);
 }
 
-// Flow of up to +-6 px, some of it leaving the image: with the border mask those pixels get no data
-// term (all terms 0). Tolerance: the sampling tolerance of the image kernels (5e-3 on 0..255 values)
-// for I1w and the gradients, and rho = I1w - g.u - I0 adds |u| (<= 6) times the gradient's error.
+// Flow of up to +-6 px, some of it leaving the image, with x + u kept away from the mask's edges (where
+// float and double may decide differently).
+void random_warp_flow(int w, int h, ImageF& u1, ImageF& u2) {
+  u1 = test::random_image(w, h, 7, -6.0f, 6.0f), u2 = test::random_image(w, h, 8, -6.0f, 6.0f);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      for (auto [f, n, c] : {std::tuple{&u1, w, x}, std::tuple{&u2, h, y}}) {
+        float& v = (*f)(x, y);
+        for (double edge : {0.0, n - 1.0})
+          if (std::abs(c + double(v) - edge) < 1e-3) v += 0.01f;
+      }
+    }
+}
+
+// The warp terms against the reference: the sampling tolerance of the image kernels (5e-3 on 0..255
+// values) for I1w and the gradients; rho = I1w - g.u - I0 adds |u| (<= 6) times the gradient's error.
+void expect_terms_near(const std::vector<float>& got, int w, int h, const ref::WarpTerms& want) {
+  EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 0), want.ix, {5e-3, 1e-5}));
+  EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 1), want.iy, {5e-3, 1e-5}));
+  EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 2), want.rho, {5e-2, 1e-5}));
+}
+
+// With the border mask the pixels whose x + u leaves the image get no data term (all terms 0).
 TEST_F(Tvl1Stages, WarpTermsMatchReference) {
   for (auto [w, h] : test::kAwkwardSizes) {
     for (auto interp : {Interp::Bicubic, Interp::Bilinear}) {
@@ -193,28 +213,56 @@ TEST_F(Tvl1Stages, WarpTermsMatchReference) {
         const ImageF i1 = test::smooth_random_image(w, h, uint32_t(3 * w + h));
         ImageF gx, gy;
         ref::gradient(i1, gx, gy);
-        ImageF u1 = test::random_image(w, h, 7, -6.0f, 6.0f), u2 = test::random_image(w, h, 8, -6.0f, 6.0f);
-        // Keep x + u away from the mask's edges, where float and double may decide differently.
-        for (int y = 0; y < h; ++y)
-          for (int x = 0; x < w; ++x) {
-            for (auto [f, n, c] : {std::tuple{&u1, w, x}, std::tuple{&u2, h, y}}) {
-              float& v = (*f)(x, y);
-              for (double edge : {0.0, n - 1.0})
-                if (std::abs(c + double(v) - edge) < 1e-3) v += 0.01f;
-            }
-          }
+        ImageF u1, u2;
+        random_warp_flow(w, h, u1, u2);
         const ImageF zero(w, h);
         Buffer b0 = to_gpu(i0), b1 = to_gpu(pack({&i1, &gx, &gy, &zero})), bu = to_gpu(pack({&u1, &u2})),
                terms(ctx(), size_t(w) * size_t(h) * 16);
         ctx().submit_and_wait([&](gpu::CommandList& cmd) {
           ops(interp, mask).warp_terms(cmd, b0, b1, bu, terms, w, h);
         });
-        const auto got = from_gpu(terms, size_t(w) * size_t(h) * 4);
-        const ref::WarpTerms want = ref::tvl1_warp_terms(i0, i1, gx, gy, u1, u2, interp, mask);
-        EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 0), want.ix, {5e-3, 1e-5}));
-        EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 1), want.iy, {5e-3, 1e-5}));
-        EXPECT_TRUE(test::images_near(plane(got, w, h, 4, 2), want.rho, {5e-2, 1e-5}));
+        expect_terms_near(from_gpu(terms, size_t(w) * size_t(h) * 4), w, h,
+                          ref::tvl1_warp_terms(i0, i1, gx, gy, u1, u2, interp, mask));
       }
+    }
+  }
+}
+
+// The fused start of a fixed-schedule warp: the terms as the warp's (against the reference), u as the
+// reference's primal step from those terms (expect_step_state_near's 1e-4), and both bit-identical to
+// the two plain kernels run one after the other.
+TEST_F(Tvl1Stages, WarpWithFirstPrimalStepMatchesReference) {
+  for (auto [w, h] : test::kAwkwardSizes) {
+    for (auto interp : {Interp::Bicubic, Interp::Bilinear}) {
+      SCOPED_TRACE(testing::Message() << w << "x" << h << " interp " << int(interp));
+      const ImageF i0 = test::smooth_random_image(w, h, uint32_t(w + 7 * h));
+      const ImageF i1 = test::smooth_random_image(w, h, uint32_t(5 * w + h));
+      ImageF gx, gy;
+      ref::gradient(i1, gx, gy);
+      StepState st = random_step_state(w, h, 15, 22, 35);
+      random_warp_flow(w, h, st.u1, st.u2);
+      const double lambda = 0.15, theta = 0.3;
+      const ImageF zero(w, h);
+      const std::vector<float> u_in = st.packed_u();
+      const size_t n = size_t(w) * size_t(h);
+      Buffer b0 = to_gpu(i0), b1 = to_gpu(pack({&i1, &gx, &gy, &zero})), bp = to_gpu(st.packed_p());
+      Buffer bu = to_gpu(u_in), terms(ctx(), n * 16), bu_plain = to_gpu(u_in), terms_plain(ctx(), n * 16);
+      Buffer partials = to_gpu(std::vector<float>(TvL1Ops::partials_count(w, h), 0.0f));
+      ctx().submit_and_wait([&](gpu::CommandList& cmd) {
+        ops(interp).warp_primal(cmd, b0, b1, bu, bp, terms, w, h, lambda, theta);
+        ops(interp).warp_terms(cmd, b0, b1, bu_plain, terms_plain, w, h);
+        // terms written by the warp, read by the primal step
+        cmd.barrier(gpu::Hazard::ComputeToCompute);
+        ops(interp).primal(cmd, bu_plain, bp, terms_plain, partials, w, h, lambda, theta, false);
+      });
+      const auto got_terms = from_gpu(terms, n * 4);
+      expect_terms_near(got_terms, w, h, ref::tvl1_warp_terms(i0, i1, gx, gy, st.u1, st.u2, interp, true));
+      const ref::WarpTerms t{plane(got_terms, w, h, 4, 0), plane(got_terms, w, h, 4, 1), plane(got_terms, w, h, 4, 2)};
+      ref::tvl1_primal(st.u1, st.u2, st.p, t, lambda, theta);
+      const auto got_u = from_gpu(bu, n * 2);
+      expect_step_state_near(got_u, from_gpu(bp, n * 4), w, h, st);
+      EXPECT_EQ(got_terms, from_gpu(terms_plain, n * 4));
+      EXPECT_EQ(got_u, from_gpu(bu_plain, n * 2));
     }
   }
 }
@@ -369,6 +417,29 @@ TEST_F(Tvl1Stages, MedianMatchesReferenceExactly) {
       const auto got = from_gpu(dst, size_t(w) * size_t(h) * 2);
       EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 0), ref::median(u1, r), {0, 0}));
       EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 1), ref::median(u2, r), {0, 0}));
+    }
+  }
+}
+
+// The fused end of a fixed-schedule warp: p as the reference's dual step (expect_step_state_near's
+// 1e-6), the median of u exact, u itself untouched; 3x3 and 5x5.
+TEST_F(Tvl1Stages, LastDualStepWithMedianMatchesReference) {
+  for (auto [w, h] : test::kAwkwardSizes) {
+    for (int r : {1, 2}) {
+      SCOPED_TRACE(testing::Message() << w << "x" << h << " radius " << r);
+      StepState st = random_step_state(w, h, 17, 23, 37);
+      const std::vector<float> u_in = st.packed_u();
+      const size_t n = size_t(w) * size_t(h);
+      Buffer bu = to_gpu(u_in), bp = to_gpu(st.packed_p()), med(ctx(), n * 8);
+      ctx().submit_and_wait(
+          [&](gpu::CommandList& cmd) { ops(Interp::Bicubic, true, r).dual_median(cmd, bu, bp, med, w, h, 0.25, 0.3); });
+      const ImageF want1 = ref::median(st.u1, r), want2 = ref::median(st.u2, r);
+      ref::tvl1_dual(st.u1, st.u2, st.p, 0.25, 0.3);
+      expect_step_state_near(u_in, from_gpu(bp, n * 4), w, h, st);
+      EXPECT_EQ(from_gpu(bu, n * 2), u_in);
+      const auto got = from_gpu(med, n * 2);
+      EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 0), want1, {0, 0}));
+      EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 1), want2, {0, 0}));
     }
   }
 }

@@ -106,6 +106,11 @@ class TvL1Ops {
   // i1 packed as gradient() writes it.
   void warp_terms(gpu::CommandList& cmd, const gpu::Buffer& i0, const gpu::Buffer& i1, const gpu::Buffer& u,
                   const gpu::Buffer& terms, int width, int height) const;
+  // Fixed schedules: warp_terms() and then the first primal() (no check) of the warp in one dispatch,
+  // the same values; lambda, theta as for primal().
+  void warp_primal(gpu::CommandList& cmd, const gpu::Buffer& i0, const gpu::Buffer& i1, const gpu::Buffer& u,
+                   const gpu::Buffer& p, const gpu::Buffer& terms, int width, int height, double lambda,
+                   double theta) const;
   // check: also write the partial sums of squared change. indirect: group counts from the GPU.
   void primal(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& terms,
               const gpu::Buffer& partials, int width, int height, double lambda, double theta, bool check,
@@ -131,13 +136,18 @@ class TvL1Ops {
   void solve_small(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& terms,
                    const gpu::Buffer& counters, const Tvl1SolveSmallPush& push) const;
   void median(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& dst, int width, int height) const;
+  // Fixed schedules with a median: the warp's last dual() (in place on p) and median() of u into u_med
+  // in one dispatch, the same values.
+  void dual_median(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& u_med,
+                   int width, int height, double tau, double theta) const;
   // channels 2 (u: interpolation of the constructor, gain 1/zoom) or 4 (p: bilinear, gain 1).
   void upsample(gpu::CommandList& cmd, int channels, const gpu::Buffer& src, int src_width, int src_height,
                 const gpu::Buffer& dst, int dst_width, int dst_height, float gain) const;
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
-  gpu::Kernel primal_[2], dual_, dual_primal_, warp_, gradient_, gate_, minmax_[2], median_, upsample_u_, upsample_p_, unpack_;
+  gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
+      dual_median_, upsample_u_, upsample_p_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
@@ -199,7 +209,7 @@ class TvL1Flow {
   void record_solve(gpu::CommandList& cmd, bool warm);
   void record_warp(gpu::CommandList& cmd, int level, int warp_index);
   void record_iterations(gpu::CommandList& cmd, int level, int warp_index);
-  void record_fixed_iterations(gpu::CommandList& cmd, int level);
+  void record_fixed_steps(gpu::CommandList& cmd, int level);
 
   gpu::Context& ctx_;
   const ImageOps& ops_;
