@@ -41,10 +41,12 @@ TvL1Params TvL1Params::preset(std::string_view name) {
     return p;
   }
   if (name == "video") {
-    // A stream: three scales, one warp each of 12 steps, the coarsest started from the previous
-    // frame's flow, a fixed schedule so that every frame costs the same. (20 steps below the finest
-    // scale cost 10% of the frame at 160x120 for 2% of the error with the warm start.)
-    p.scales = 3;
+    // A stream: scales down to about 80x60 (no level whose diagonal is below 90 px: three at 320x240,
+    // two at 160x120), one warp each of 12 steps, the coarsest started from the previous frame's flow,
+    // a fixed schedule so that every frame costs the same. (20 steps below the finest scale cost 10% of
+    // the frame at 160x120 for 2% of the error with the warm start; a 40x30 level below 80x60 cost 13%
+    // of the frame at 160x120 and made its error 1% worse: the warm start carries the large motion.)
+    p.min_size = 90.0;
     p.warps = {1};
     p.iterations = {12, 12};
     p.check_every = 0;
