@@ -8,15 +8,16 @@
 // Reads u at the pixel and its right and lower neighbours; writes p at the pixel only.
 // Layout: u = (u1, u2), p = (p11, p12, p21, p22) (see tvl1_primal.comp). Reads through texel buffers
 // (imageBuffer: on lavapipe 3 to 4 times faster than indexed storage-buffer reads; see gpu/kernel.hpp);
-// p is written through a storage buffer bound to the same memory (binding 2): a 4-float storage-buffer
-// store costs lavapipe a tenth of this step less than a 4-channel texel store. Each invocation reads and
-// writes only its own p, so the two views of one buffer need no ordering (and are not `restrict`).
+// p is written through a storage buffer (binding 2) bound to the same memory, or to another buffer (the
+// end of a ping-pong of fused steps): a 4-float storage-buffer store costs lavapipe a tenth of this
+// step less than a 4-channel texel store. Each invocation reads and writes only its own p, so the two
+// views of one buffer need no ordering (and are not `restrict`).
 // CPU reference: vision::ref::tvl1_dual (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
 layout(set = 0, binding = 0, rg32f) uniform readonly restrict imageBuffer u;
 layout(set = 0, binding = 1, rgba32f) uniform readonly imageBuffer p;
-layout(set = 0, binding = 2) writeonly buffer POut { vec4 p_out[]; };  // the same buffer as p
+layout(set = 0, binding = 2) writeonly buffer POut { vec4 p_out[]; };  // p itself or another buffer
 layout(push_constant) uniform Push {
   int width;
   int height;

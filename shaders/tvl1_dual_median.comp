@@ -2,19 +2,19 @@
 #extension GL_GOOGLE_include_directive : require
 #include "tvl1_steps.glsl"
 // The end of a warp in a fixed schedule (no stopping rule), in one dispatch: the last dual step of
-// tvl1_dual.comp, in place on p, and the median filter of the final u of tvl1_median.comp into u_med
+// tvl1_dual.comp from p into p_out and the median filter of the final u of tvl1_median.comp into u_med
 // (radius = specialization constant 3, 1 or 2). Both only read u, which no step of the warp writes any
 // more: the same values as the two kernels, one dispatch and one barrier fewer per warp.
-// p is read as a texel buffer and written through a storage buffer bound to the same memory (binding
-// 2, as in tvl1_dual.comp: each invocation reads and writes only its own p). Layout: u = (u1, u2),
-// p = (p11, p12, p21, p22).
+// p is read as a texel buffer and written through a storage buffer, bound to the same memory (in
+// place, as in tvl1_dual.comp: each invocation reads and writes only its own p) or to another buffer
+// (the end of a ping-pong). Layout: u = (u1, u2), p = (p11, p12, p21, p22).
 // CPU reference: vision::ref::tvl1_dual and vision::ref::median (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const int kRadius = 1;
 
 layout(set = 0, binding = 0, rg32f) uniform readonly restrict imageBuffer u;
 layout(set = 0, binding = 1, rgba32f) uniform readonly imageBuffer p;
-layout(set = 0, binding = 2) writeonly buffer POut { vec4 p_out[]; };  // the same buffer as p
+layout(set = 0, binding = 2) writeonly buffer POut { vec4 p_out[]; };  // p itself or another buffer
 layout(set = 0, binding = 3, rg32f) uniform writeonly restrict imageBuffer u_med;
 layout(push_constant) uniform Push {
   int width;

@@ -136,11 +136,12 @@ void TvL1Ops::primal(CommandList& cmd, const Buffer& u, const Buffer& p, const B
 }
 
 void TvL1Ops::dual(CommandList& cmd, const Buffer& u, const Buffer& p, int width, int height, double tau,
-                   double theta, const Indirect* indirect) const {
+                   double theta, const Indirect* indirect, const Buffer* p_out) const {
   const Tvl1DualPush push{width, height, static_cast<float>(tau / theta)};
-  // p twice: read as a texel buffer, written as a storage buffer (see tvl1_dual.comp)
-  if (indirect) cmd.dispatch_indirect(dual_, {u, p, p}, *indirect->args, indirect->offset, push);
-  else cmd.dispatch(dual_, {u, p, p}, groups(width, height), push);
+  // In place: p twice, read as a texel buffer, written as a storage buffer (see tvl1_dual.comp).
+  const Buffer& out = p_out ? *p_out : p;
+  if (indirect) cmd.dispatch_indirect(dual_, {u, p, out}, *indirect->args, indirect->offset, push);
+  else cmd.dispatch(dual_, {u, p, out}, groups(width, height), push);
 }
 
 void TvL1Ops::dual_primal(CommandList& cmd, const Buffer& u_in, const Buffer& p_in, const Buffer& terms,
@@ -167,11 +168,12 @@ void TvL1Ops::median(CommandList& cmd, const Buffer& src, const Buffer& dst, int
                SizePush{width, height});
 }
 
-void TvL1Ops::dual_median(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& u_med, int width,
-                          int height, double tau, double theta) const {
+void TvL1Ops::dual_median(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& p_out,
+                          const Buffer& u_med, int width, int height, double tau, double theta) const {
   if (median_radius_ <= 0) throw Error("TvL1Ops::dual_median: built without a median radius");
-  // p twice: read as a texel buffer, written as a storage buffer (see tvl1_dual_median.comp)
-  cmd.dispatch(dual_median_, {u, p, p, u_med}, groups(width, height),
+  if (&u_med == &u) throw Error("TvL1Ops::dual_median: the median cannot be written over its input");
+  // p read as a texel buffer, written as a storage buffer (see tvl1_dual_median.comp)
+  cmd.dispatch(dual_median_, {u, p, p_out, u_med}, groups(width, height),
                Tvl1DualPush{width, height, static_cast<float>(tau / theta)});
 }
 
@@ -449,16 +451,16 @@ void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
 
 // A fixed schedule of n steps after warp_primal() ran the first primal step: n - 1 (dual, primal) pairs,
 // then the last dual (with the median, when there is one). On levels of at most kFusedLevelPixels the
-// pairs are fused steps ping-ponging between the level's (u, p) and the swap buffers: an even number of
-// them ends the state back in the level's buffers, so when n - 1 is odd the first pair runs as the two
-// plain kernels. n + 1 dispatches in all on those levels (warp included) instead of 2n + 2.
+// pairs are fused steps ping-ponging between the level's (u, p) and the swap buffers, and the last step
+// brings the state back into the level's buffers when it ended in the swap ones: n + 1 dispatches in
+// all (warp included) instead of 2n + 2.
 void TvL1Flow::record_fixed_steps(CommandList& cmd, int s) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const int pairs = params_.iterations_at(s) - 1;
   const double lambda = params_.lambda, theta = params_.theta, tau = params_.tau;
-  const int fused = w * h > TvL1Ops::kFusedLevelPixels ? 0 : pairs % 2 == 0 ? pairs : pairs - 1;
-  for (int j = 0; j < pairs - fused; ++j) {
+  const int fused = w * h <= TvL1Ops::kFusedLevelPixels ? pairs : 0;
+  for (int j = fused; j < pairs; ++j) {
     tvl1_.dual(cmd, l.u, l.p, w, h, tau, theta);
     // p written by the dual step, read by the primal step
     cmd.barrier(Hazard::ComputeToCompute);
@@ -473,17 +475,23 @@ void TvL1Flow::record_fixed_steps(CommandList& cmd, int s) {
     // (u, p) written by this step, read by the next (and the buffers it read are written next)
     cmd.barrier(Hazard::ComputeToCompute);
   }
-  if (params_.median_radius == 0) {
-    tvl1_.dual(cmd, l.u, l.p, w, h, tau, theta);
-    // p written by the last dual step, read by the next warp or the upsampling
+  const bool swapped = fused % 2 == 1;  // (u, p) are in the swap buffers
+  const Buffer& u = swapped ? swap_u_ : l.u;
+  const Buffer& p = swapped ? swap_p_ : l.p;
+  // The last dual writes the level's p; the median, the level's u when u is not there (else a scratch
+  // buffer, copied back); without a median, u is copied back when it is not there.
+  const bool copy_back = params_.median_radius > 0 ? !swapped : swapped;
+  if (params_.median_radius > 0) tvl1_.dual_median(cmd, u, p, l.p, swapped ? l.u : median_tmp_, w, h, tau, theta);
+  else tvl1_.dual(cmd, u, p, w, h, tau, theta, nullptr, &l.p);
+  if (!copy_back) {
+    // u and p written, read by the next warp or the upsampling
     cmd.barrier(Hazard::ComputeToCompute);
     return;
   }
-  tvl1_.dual_median(cmd, l.u, l.p, median_tmp_, w, h, tau, theta);
-  // the filtered flow written, read by the copy back into u; p written, read by the next warp or the
-  // upsampling after the next barrier (the two barriers chain)
+  // u's last values written (the median, or the swap buffer's), read by the copy into the level's u; p
+  // written, read by the next warp or the upsampling after the next barrier (the two barriers chain)
   cmd.barrier(Hazard::ComputeToTransfer);
-  cmd.copy(median_tmp_, l.u, 2 * float_bytes(w, h));
+  cmd.copy(params_.median_radius > 0 ? median_tmp_ : swap_u_, l.u, 2 * float_bytes(w, h));
   // u written by the copy, read by the next warp or the upsampling
   cmd.barrier(Hazard::TransferToCompute);
 }

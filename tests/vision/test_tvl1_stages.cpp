@@ -313,6 +313,21 @@ TEST_F(Tvl1Stages, PrimalAndDualStepsMatchReference) {
   }
 }
 
+// The dual step from p into another buffer (the end of a ping-pong of fused steps without a median):
+// the reference's values, the input p untouched.
+TEST_F(Tvl1Stages, DualStepIntoAnotherBufferMatchesReference) {
+  for (auto [w, h] : test::kAwkwardSizes) {
+    SCOPED_TRACE(testing::Message() << w << "x" << h);
+    StepState st = random_step_state(w, h, 19, 24, 39);
+    const std::vector<float> u_in = st.packed_u(), p_in = st.packed_p();
+    Buffer bu = to_gpu(u_in), bp = to_gpu(p_in), bp_out(ctx(), p_in.size() * 4);
+    ctx().submit_and_wait([&](gpu::CommandList& cmd) { ops().dual(cmd, bu, bp, w, h, 0.25, 0.3, nullptr, &bp_out); });
+    ref::tvl1_dual(st.u1, st.u2, st.p, 0.25, 0.3);
+    expect_step_state_near(u_in, from_gpu(bp_out, p_in.size()), w, h, st);
+    EXPECT_EQ(from_gpu(bp, p_in.size()), p_in);
+  }
+}
+
 // The fused dual-then-primal step of the fixed schedules: from random (u, p) and terms (masked pixels
 // included) into the other buffers of a ping-pong, against the reference's dual step then primal step;
 // the input buffers are left as they were. Bounds as for the plain steps.
@@ -422,24 +437,30 @@ TEST_F(Tvl1Stages, MedianMatchesReferenceExactly) {
 }
 
 // The fused end of a fixed-schedule warp: p as the reference's dual step (expect_step_state_near's
-// 1e-6), the median of u exact, u itself untouched; 3x3 and 5x5.
+// 1e-6), in place and into another buffer (the end of a ping-pong, the input then untouched), the median
+// of u exact, u itself untouched; 3x3 and 5x5.
 TEST_F(Tvl1Stages, LastDualStepWithMedianMatchesReference) {
   for (auto [w, h] : test::kAwkwardSizes) {
     for (int r : {1, 2}) {
-      SCOPED_TRACE(testing::Message() << w << "x" << h << " radius " << r);
-      StepState st = random_step_state(w, h, 17, 23, 37);
-      const std::vector<float> u_in = st.packed_u();
-      const size_t n = size_t(w) * size_t(h);
-      Buffer bu = to_gpu(u_in), bp = to_gpu(st.packed_p()), med(ctx(), n * 8);
-      ctx().submit_and_wait(
-          [&](gpu::CommandList& cmd) { ops(Interp::Bicubic, true, r).dual_median(cmd, bu, bp, med, w, h, 0.25, 0.3); });
-      const ImageF want1 = ref::median(st.u1, r), want2 = ref::median(st.u2, r);
-      ref::tvl1_dual(st.u1, st.u2, st.p, 0.25, 0.3);
-      expect_step_state_near(u_in, from_gpu(bp, n * 4), w, h, st);
-      EXPECT_EQ(from_gpu(bu, n * 2), u_in);
-      const auto got = from_gpu(med, n * 2);
-      EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 0), want1, {0, 0}));
-      EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 1), want2, {0, 0}));
+      for (bool in_place : {true, false}) {
+        SCOPED_TRACE(testing::Message() << w << "x" << h << " radius " << r << " in place " << in_place);
+        StepState st = random_step_state(w, h, 17, 23, 37);
+        const std::vector<float> u_in = st.packed_u(), p_in = st.packed_p();
+        const size_t n = size_t(w) * size_t(h);
+        Buffer bu = to_gpu(u_in), bp = to_gpu(p_in), bp_out(ctx(), n * 16), med(ctx(), n * 8);
+        const Buffer& p_out = in_place ? bp : bp_out;
+        ctx().submit_and_wait([&](gpu::CommandList& cmd) {
+          ops(Interp::Bicubic, true, r).dual_median(cmd, bu, bp, p_out, med, w, h, 0.25, 0.3);
+        });
+        const ImageF want1 = ref::median(st.u1, r), want2 = ref::median(st.u2, r);
+        ref::tvl1_dual(st.u1, st.u2, st.p, 0.25, 0.3);
+        expect_step_state_near(u_in, from_gpu(p_out, n * 4), w, h, st);
+        EXPECT_EQ(from_gpu(bu, n * 2), u_in);
+        if (!in_place) EXPECT_EQ(from_gpu(bp, n * 4), p_in);
+        const auto got = from_gpu(med, n * 2);
+        EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 0), want1, {0, 0}));
+        EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 1), want2, {0, 0}));
+      }
     }
   }
 }

@@ -115,8 +115,9 @@ class TvL1Ops {
   void primal(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& terms,
               const gpu::Buffer& partials, int width, int height, double lambda, double theta, bool check,
               const Indirect* indirect = nullptr) const;
+  // In place on p, or from p into p_out.
   void dual(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, int width, int height, double tau,
-            double theta, const Indirect* indirect = nullptr) const;
+            double theta, const Indirect* indirect = nullptr, const gpu::Buffer* p_out = nullptr) const;
   // A dual step then the next primal step in one dispatch, from (u_in, p_in) to (u_out, p_out) (four
   // distinct buffers), for schedules without the stopping rule, on levels of at most kFusedLevelPixels:
   // on lavapipe (per step, plain kernels against fused, dispatch and barrier included) 160x120 0.45
@@ -136,10 +137,10 @@ class TvL1Ops {
   void solve_small(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& terms,
                    const gpu::Buffer& counters, const Tvl1SolveSmallPush& push) const;
   void median(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& dst, int width, int height) const;
-  // Fixed schedules with a median: the warp's last dual() (in place on p) and median() of u into u_med
-  // in one dispatch, the same values.
-  void dual_median(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& u_med,
-                   int width, int height, double tau, double theta) const;
+  // Fixed schedules with a median: the warp's last dual() (from p into p_out, which may be p) and median()
+  // of u into u_med (not u) in one dispatch, the same values.
+  void dual_median(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& p_out,
+                   const gpu::Buffer& u_med, int width, int height, double tau, double theta) const;
   // channels 2 (u: interpolation of the constructor, gain 1/zoom) or 4 (p: bilinear, gain 1).
   void upsample(gpu::CommandList& cmd, int channels, const gpu::Buffer& src, int src_width, int src_height,
                 const gpu::Buffer& dst, int dst_width, int dst_height, float gain) const;
