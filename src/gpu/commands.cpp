@@ -22,6 +22,7 @@ void CommandList::dispatch(const Kernel& kernel, std::initializer_list<BufferRef
                            const void* push, uint32_t push_bytes) {
   bind(kernel, buffers, push, push_bytes);
   cmd_.dispatch(groups.x, groups.y, groups.z, *ctx_->device().getDispatcher());
+  ++dispatches_;
 }
 
 void CommandList::dispatch_indirect(const Kernel& kernel, std::initializer_list<BufferRef> buffers, const Buffer& args,
@@ -29,6 +30,7 @@ void CommandList::dispatch_indirect(const Kernel& kernel, std::initializer_list<
   assert(offset % 4 == 0 && offset + 12 <= args.bytes() && "indirect arguments: three aligned uint32 in the buffer");
   bind(kernel, buffers, push, push_bytes);
   cmd_.dispatchIndirect(args.handle(), offset, *ctx_->device().getDispatcher());
+  ++dispatches_;
 }
 
 void CommandList::bind(const Kernel& kernel, std::initializer_list<BufferRef> buffers, const void* push,

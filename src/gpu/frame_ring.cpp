@@ -62,6 +62,7 @@ Result<FrameSlot*> FrameRing::begin() {
   s.log_.names.clear();
   s.log_.used = 0;
   s.cmd_->begin_timing();
+  s.cmd_->reset_dispatches();
   s.frame_ = next_frame_++;
   return &s;
 }

@@ -171,6 +171,31 @@ TEST_F(Core, FrameRingReusesSlotsAndReportsStageTimes) {
   if (!ctx().has_timestamps()) GTEST_SKIP() << "device has no compute timestamps";
 }
 
+// The dispatch count of a recording (what a small frame costs on a CPU device): direct and indirect
+// dispatches count, copies and fills do not, and a slot starts again from 0.
+TEST_F(Core, CommandListCountsDispatchesPerFrame) {
+  gpu::Kernel k(ctx(), gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8});
+  gpu::FrameRing ring(ctx(), 1);
+  Buffer src(ctx(), 64), gx(ctx(), 64), gy(ctx(), 64), args(ctx(), 16);
+  const uint32_t groups[4] = {1, 1, 1, 0};
+  gpu::upload(ctx(), args, groups, sizeof(groups));
+  const int32_t size[2] = {16, 1};
+  for (uint32_t n : {3u, 1u}) {
+    auto slot = ring.begin();
+    ASSERT_TRUE(slot);
+    auto& cmd = (*slot)->cmd();
+    EXPECT_EQ(cmd.dispatches(), 0u);
+    cmd.fill(gx, 0);
+    // gx written by the fill, written by the kernel
+    cmd.barrier(gpu::Hazard::TransferToCompute);
+    for (uint32_t i = 0; i + 1 < n; ++i) cmd.dispatch(k, {src, gx, gy}, {1, 1, 1}, size, sizeof(size));
+    cmd.dispatch_indirect(k, {src, gx, gy}, args, 0, size, sizeof(size));
+    EXPECT_EQ(cmd.dispatches(), n);
+    ASSERT_TRUE(ring.submit(**slot));
+    ASSERT_TRUE(ring.wait(**slot));
+  }
+}
+
 TEST_F(Core, TimestampsNameEveryStage) {
   if (!ctx().has_timestamps()) GTEST_SKIP() << "device has no compute timestamps";
   gpu::FrameRing ring(ctx(), 1);

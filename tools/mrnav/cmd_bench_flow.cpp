@@ -106,6 +106,7 @@ struct VideoRow {
   int width, height;
   double fps;         // throughput, two frames in flight
   double latency_ms;  // one frame alone: upload, record, submit, wait
+  uint32_t dispatches;  // per frame (conversion, pyramid, flow)
   double epe_video, epe_quality;
 };
 
@@ -127,6 +128,7 @@ VideoRow run_video(gpu::Context& ctx, const Sequence& seq, int frames, int repea
   for (uint32_t i = 0; i < ring.size(); ++i)
     slots.push_back({gpu::Buffer(ctx, words, gpu::MemoryUse::Upload), gpu::Buffer(ctx, words),
                      gpu::Buffer(ctx, vision::float_bytes(w, h))});
+  uint32_t dispatches = 0;
   auto submit = [&](const ImageU8& img) -> gpu::FrameSlot& {
     auto slot = ring.begin();  // waits for this slot's previous frame
     if (!slot) throw Error(slot.error().what);
@@ -140,6 +142,7 @@ VideoRow run_video(gpu::Context& ctx, const Sequence& seq, int frames, int repea
     // float frame written by the conversion, read by the pyramid
     cmd.barrier(gpu::Hazard::ComputeToCompute);
     flow.record_frame(cmd, b.grey);
+    dispatches = cmd.dispatches();
     if (auto r = ring.submit(**slot); !r) throw Error(r.error().what);
     return **slot;
   };
@@ -151,7 +154,7 @@ VideoRow run_video(gpu::Context& ctx, const Sequence& seq, int frames, int repea
   FlowField out(w, h);
   gpu::download(ctx, flow.u(), out.u.data(), out.u.bytes());
   gpu::download(ctx, flow.v(), out.v.data(), out.v.bytes());
-  VideoRow row{w, h, 0, 0, vision::ref::end_point_error(out, seq.truth).mean, 0};
+  VideoRow row{w, h, 0, 0, dispatches, vision::ref::end_point_error(out, seq.truth).mean, 0};
   std::vector<double> rates, latencies;
   for (int r = 0; r < repeat; ++r) {
     const int64_t t0 = monotonic_ns();
@@ -242,8 +245,9 @@ int run(const Options& o) {
     fmt::print("\nvideo preset on Sintel alley_1 resized (a stream, one command buffer per frame, two frames in "
                "flight;\n"
                "latency: one frame alone, upload to flow done):\n");
-    fmt::print("| size | pass | frames/s | latency ms | EPE video (2->3, warm) | EPE quality (same size) | ratio |\n");
-    fmt::print("| --- | --- | --- | --- | --- | --- | --- |\n");
+    fmt::print("| size | pass | frames/s | latency ms | dispatches per frame | EPE video (2->3, warm) "
+               "| EPE quality (same size) | ratio |\n");
+    fmt::print("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
   }
   for (auto [w, h] : {std::pair{320, 240}, std::pair{160, 120}}) {
     if (o.part == "pairs") break;
@@ -253,11 +257,12 @@ int run(const Options& o) {
       VideoRow row = run_video(ctx, seq, o.frames, o.repeat);
       row.epe_quality = run_mrnav(ctx, quality, seq.frames[1], seq.frames[2], seq.truth, 1).epe;
       j["video"].push_back({{"width", w}, {"height", h}, {"pass", pass}, {"fps", row.fps},
-                            {"latency_ms", row.latency_ms}, {"epe_video", row.epe_video},
+                            {"latency_ms", row.latency_ms}, {"dispatches", row.dispatches},
+                            {"epe_video", row.epe_video},
                             {"epe_quality", row.epe_quality}, {"epe_ratio", row.epe_video / row.epe_quality}});
       if (!o.json)
-        fmt::print("| {}x{} | {} | {:.1f} | {:.2f} | {:.3f} px | {:.3f} px | {:.2f} |\n", w, h, pass, row.fps,
-                   row.latency_ms, row.epe_video, row.epe_quality, row.epe_video / row.epe_quality);
+        fmt::print("| {}x{} | {} | {:.1f} | {:.2f} | {} | {:.3f} px | {:.3f} px | {:.2f} |\n", w, h, pass, row.fps,
+                   row.latency_ms, row.dispatches, row.epe_video, row.epe_quality, row.epe_video / row.epe_quality);
     }
   }
   if (o.json) print_json(j.dump());

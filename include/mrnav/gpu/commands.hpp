@@ -95,6 +95,10 @@ class CommandList {
   uint32_t marks() const { return log_ && log_->used > 0 ? log_->used - 1 : 0; }
   // Writes the first timestamp of a frame; FrameRing calls it when a slot begins.
   void begin_timing();
+  // Dispatches (direct and indirect) recorded since the last reset (FrameRing resets when a slot
+  // begins): on a CPU device each costs a thread hand-off, the figure to watch for small frames.
+  uint32_t dispatches() const { return dispatches_; }
+  void reset_dispatches() { dispatches_ = 0; }
 
  private:
   // Binds the pipeline, its buffers (pushed or from the pool) and push constants.
@@ -104,6 +108,7 @@ class CommandList {
   vk::CommandBuffer cmd_;
   vk::DescriptorPool pool_;
   TimestampLog* log_;
+  uint32_t dispatches_ = 0;
 };
 
 // Reads a finished command buffer's marks as per-stage GPU times (ms). Empty without timestamps.
