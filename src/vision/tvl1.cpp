@@ -71,6 +71,7 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   }
   upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample_flow, 2, sizeof(ResamplePush), kLocal2d, {bicubic});
   upsample_p_ = kernel(ctx, ShaderId::tvl1_upsample_dual, 2, sizeof(ResamplePush), kLocal2d, {false});
+  upsample_state_ = kernel(ctx, ShaderId::tvl1_upsample_state, 4, sizeof(ResamplePush), kLocal2d, {bicubic});
   unpack_ = kernel(ctx, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
   solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
   for (int axis = 0; axis < 2; ++axis)
@@ -181,6 +182,15 @@ void TvL1Ops::upsample(CommandList& cmd, int channels, const Buffer& src, int sr
                        const Buffer& dst, int dst_width, int dst_height, float gain) const {
   const gpu::Kernel& k = channels == 4 ? upsample_p_ : upsample_u_;
   cmd.dispatch(k, {src, dst}, CommandList::cover(k, uint32_t(dst_width), uint32_t(dst_height)),
+               ResamplePush{src_width, src_height, dst_width, dst_height, float(src_width) / float(dst_width),
+                            float(src_height) / float(dst_height), gain});
+}
+
+void TvL1Ops::upsample_state(CommandList& cmd, const Buffer& src_u, const Buffer& src_p, int src_width,
+                             int src_height, const Buffer& dst_u, const Buffer& dst_p, int dst_width, int dst_height,
+                             float gain) const {
+  cmd.dispatch(upsample_state_, {src_u, src_p, dst_u, dst_p},
+               CommandList::cover(upsample_state_, uint32_t(dst_width), uint32_t(dst_height)),
                ResamplePush{src_width, src_height, dst_width, dst_height, float(src_width) / float(dst_width),
                             float(src_height) / float(dst_height), gain});
 }
@@ -347,11 +357,11 @@ void TvL1Flow::record_solve(CommandList& cmd, bool warm) {
     } else {
       const Level& c = level_[size_t(s + 1)];
       const LevelSize cs = sizes_[size_t(s + 1)];
-      tvl1_.upsample(cmd, 2, c.u, cs.width, cs.height, l.u, size.width, size.height,
-                     static_cast<float>(1.0 / params_.zoom));
+      const float gain = static_cast<float>(1.0 / params_.zoom);
       if (params_.warm_dual) {
-        tvl1_.upsample(cmd, 4, c.p, cs.width, cs.height, l.p, size.width, size.height, 1.0f);
+        tvl1_.upsample_state(cmd, c.u, c.p, cs.width, cs.height, l.u, l.p, size.width, size.height, gain);
       } else {
+        tvl1_.upsample(cmd, 2, c.u, cs.width, cs.height, l.u, size.width, size.height, gain);
         // p was read by earlier work (a previous solve), and is overwritten by a fill now
         cmd.barrier(Hazard::ComputeToTransfer);
         cmd.fill(l.p, 0);

@@ -144,11 +144,15 @@ class TvL1Ops {
   // channels 2 (u: interpolation of the constructor, gain 1/zoom) or 4 (p: bilinear, gain 1).
   void upsample(gpu::CommandList& cmd, int channels, const gpu::Buffer& src, int src_width, int src_height,
                 const gpu::Buffer& dst, int dst_width, int dst_height, float gain) const;
+  // Both at once (u as upsample() with 2 channels and `gain`, p as with 4 channels): the same values.
+  void upsample_state(gpu::CommandList& cmd, const gpu::Buffer& src_u, const gpu::Buffer& src_p, int src_width,
+                      int src_height, const gpu::Buffer& dst_u, const gpu::Buffer& dst_p, int dst_width,
+                      int dst_height, float gain) const;
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
   gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
-      dual_median_, upsample_u_, upsample_p_, unpack_;
+      dual_median_, upsample_u_, upsample_p_, upsample_state_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
