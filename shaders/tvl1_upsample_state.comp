@@ -3,9 +3,8 @@
 #include "tvl1_sample.glsl"
 // The solver state up one pyramid level in one dispatch, when the dual variable is carried up
 // (warm_dual): the flow u = (u1, u2) as tvl1_upsample_flow.comp (bicubic, specialization constant 3 = 1,
-// or bilinear; times gain = 1/zoom) and the dual p = (p11, p12, p21, p22) as tvl1_upsample_dual.comp
-// (bilinear, gain 1: |p| <= 1 stays true), the same values as the two kernels, one dispatch fewer per
-// level. Conventions of common/tvl1_upsample.glsl. Texel buffers (imageBuffer, see gpu/kernel.hpp).
+// or bilinear; times gain = 1/zoom; the same values) and the dual p = (p11, p12, p21, p22) bilinear,
+// gain 1 (a convex combination: |p| <= 1 stays true). Conventions of common/tvl1_upsample.glsl. Texel buffers (imageBuffer, see gpu/kernel.hpp).
 // CPU reference: vision::ref::resample per channel (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 layout(constant_id = 3) const bool kBicubic = true;

@@ -1,8 +1,8 @@
 // Up one pyramid level for packed per-pixel vectors (tvl1_upsample_flow.comp: u = (u1, u2) as rg32f;
-// tvl1_upsample_dual.comp: p = (p11, p12, p21, p22) as rgba32f; TVL1_FORMAT names the texel format):
-// dst(x, y) = gain * src(x * scale_x, y * scale_y), all channels at once, bicubic (specialization
-// constant 3 = 1) or bilinear, taps clamped to the image. For the flow this is IPOL's zoom_in followed by
-// the 1/zoom scaling; for the dual variable p (bilinear, gain 1) it keeps |p| <= 1.
+// TVL1_FORMAT names the texel format): dst(x, y) = gain * src(x * scale_x, y * scale_y), all channels at
+// once, bicubic (specialization constant 3 = 1) or bilinear, taps clamped to the image. For the flow this
+// is IPOL's zoom_in followed by the 1/zoom scaling. (The dual variable p goes up with u, bilinear, in
+// tvl1_upsample_state.comp.)
 // Texel buffers (imageBuffer, see gpu/kernel.hpp).
 // CPU reference: vision::ref::resample per channel (double).
 #ifndef MRNAV_TVL1_UPSAMPLE_GLSL

@@ -70,7 +70,6 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
         kernel(ctx, ShaderId::tvl1_dual_median, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
   }
   upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample_flow, 2, sizeof(ResamplePush), kLocal2d, {bicubic});
-  upsample_p_ = kernel(ctx, ShaderId::tvl1_upsample_dual, 2, sizeof(ResamplePush), kLocal2d, {false});
   upsample_state_ = kernel(ctx, ShaderId::tvl1_upsample_state, 4, sizeof(ResamplePush), kLocal2d, {bicubic});
   unpack_ = kernel(ctx, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
   solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
@@ -178,10 +177,9 @@ void TvL1Ops::dual_median(CommandList& cmd, const Buffer& u, const Buffer& p, co
                Tvl1DualPush{width, height, static_cast<float>(tau / theta)});
 }
 
-void TvL1Ops::upsample(CommandList& cmd, int channels, const Buffer& src, int src_width, int src_height,
-                       const Buffer& dst, int dst_width, int dst_height, float gain) const {
-  const gpu::Kernel& k = channels == 4 ? upsample_p_ : upsample_u_;
-  cmd.dispatch(k, {src, dst}, CommandList::cover(k, uint32_t(dst_width), uint32_t(dst_height)),
+void TvL1Ops::upsample(CommandList& cmd, const Buffer& src, int src_width, int src_height, const Buffer& dst,
+                       int dst_width, int dst_height, float gain) const {
+  cmd.dispatch(upsample_u_, {src, dst}, CommandList::cover(upsample_u_, uint32_t(dst_width), uint32_t(dst_height)),
                ResamplePush{src_width, src_height, dst_width, dst_height, float(src_width) / float(dst_width),
                             float(src_height) / float(dst_height), gain});
 }
@@ -361,7 +359,7 @@ void TvL1Flow::record_solve(CommandList& cmd, bool warm) {
       if (params_.warm_dual) {
         tvl1_.upsample_state(cmd, c.u, c.p, cs.width, cs.height, l.u, l.p, size.width, size.height, gain);
       } else {
-        tvl1_.upsample(cmd, 2, c.u, cs.width, cs.height, l.u, size.width, size.height, gain);
+        tvl1_.upsample(cmd, c.u, cs.width, cs.height, l.u, size.width, size.height, gain);
         // p was read by earlier work (a previous solve), and is overwritten by a fill now
         cmd.barrier(Hazard::ComputeToTransfer);
         cmd.fill(l.p, 0);
@@ -416,12 +414,17 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
   }
   if (params_.median_radius > 0) {
     tvl1_.median(cmd, l.u, median_tmp_, w, h);
-    // filtered flow written by the median, read by the copy back into u
-    cmd.barrier(Hazard::ComputeToTransfer);
-    cmd.copy(median_tmp_, l.u, 2 * float_bytes(w, h));
-    // u written by the copy, read by the next warp or the upsampling
-    cmd.barrier(Hazard::TransferToCompute);
+    record_copy_into_u(cmd, median_tmp_, s);
   }
+}
+
+void TvL1Flow::record_copy_into_u(CommandList& cmd, const Buffer& src, int s) {
+  // u's final values written into src (the median, or the swap half of a ping-pong), read by the copy
+  // into the level's u; anything else the warp wrote (p) is read after the next barrier (the two chain)
+  cmd.barrier(Hazard::ComputeToTransfer);
+  cmd.copy(src, level_[size_t(s)].u, 2 * float_bytes(sizes_[size_t(s)].width, sizes_[size_t(s)].height));
+  // u written by the copy, read by the next warp or the upsampling
+  cmd.barrier(Hazard::TransferToCompute);
 }
 
 // The stopping rule's schedule: up to n steps of (primal, dual), gated by indirect dispatches that the
@@ -493,17 +496,12 @@ void TvL1Flow::record_fixed_steps(CommandList& cmd, int s) {
   const bool copy_back = params_.median_radius > 0 ? !swapped : swapped;
   if (params_.median_radius > 0) tvl1_.dual_median(cmd, u, p, l.p, swapped ? l.u : median_tmp_, w, h, tau, theta);
   else tvl1_.dual(cmd, u, p, w, h, tau, theta, nullptr, &l.p);
-  if (!copy_back) {
+  if (copy_back) {
+    record_copy_into_u(cmd, params_.median_radius > 0 ? median_tmp_ : swap_u_, s);
+  } else {
     // u and p written, read by the next warp or the upsampling
     cmd.barrier(Hazard::ComputeToCompute);
-    return;
   }
-  // u's last values written (the median, or the swap buffer's), read by the copy into the level's u; p
-  // written, read by the next warp or the upsampling after the next barrier (the two barriers chain)
-  cmd.barrier(Hazard::ComputeToTransfer);
-  cmd.copy(params_.median_radius > 0 ? median_tmp_ : swap_u_, l.u, 2 * float_bytes(w, h));
-  // u written by the copy, read by the next warp or the upsampling
-  cmd.barrier(Hazard::TransferToCompute);
 }
 
 std::vector<int> TvL1Flow::iterations() const {

@@ -456,7 +456,9 @@ TEST_F(Tvl1Stages, LastDualStepWithMedianMatchesReference) {
         ref::tvl1_dual(st.u1, st.u2, st.p, 0.25, 0.3);
         expect_step_state_near(u_in, from_gpu(p_out, n * 4), w, h, st);
         EXPECT_EQ(from_gpu(bu, n * 2), u_in);
-        if (!in_place) EXPECT_EQ(from_gpu(bp, n * 4), p_in);
+        if (!in_place) {
+          EXPECT_EQ(from_gpu(bp, n * 4), p_in);
+        }
         const auto got = from_gpu(med, n * 2);
         EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 0), want1, {0, 0}));
         EXPECT_TRUE(test::images_near(plane(got, w, h, 2, 1), want2, {0, 0}));
@@ -465,10 +467,10 @@ TEST_F(Tvl1Stages, LastDualStepWithMedianMatchesReference) {
   }
 }
 
-// Up one level: the flow (2 channels, bicubic or bilinear, gain 1/zoom) and the dual variable (4
-// channels, bilinear, gain 1), apart and in one dispatch, against ref::resample per channel. The float
-// sample coordinate x * scale near x = 640 is off by ~4e-5 px; these fields change by up to ~3 per px,
-// times the gain 2: 5e-4.
+// Up one level: the flow (2 channels, bicubic or bilinear, gain 1/zoom) alone and with the dual
+// variable (4 channels, bilinear, gain 1) in one dispatch, against ref::resample per channel, the flow
+// of both kernels bit for bit the same. The float sample coordinate x * scale near x = 640 is off by
+// ~4e-5 px; these fields change by up to ~3 per px, times the gain 2: 5e-4.
 TEST_F(Tvl1Stages, UpsampleMatchesReference) {
   for (auto [w, h] : test::kAwkwardSizes) {
     for (auto interp : {Interp::Bicubic, Interp::Bilinear}) {
@@ -478,23 +480,21 @@ TEST_F(Tvl1Stages, UpsampleMatchesReference) {
       const ImageF b = test::smooth_random_image(cw, ch, 62, 1.0, -4.0f, 4.0f);
       const size_t n = size_t(w) * size_t(h);
       Buffer src2 = to_gpu(pack({&a, &b})), src4 = to_gpu(pack({&a, &b, &b, &a}));
-      Buffer dst2(ctx(), n * 8), dst4(ctx(), n * 16), both2(ctx(), n * 8), both4(ctx(), n * 16);
+      Buffer dst2(ctx(), n * 8), both2(ctx(), n * 8), both4(ctx(), n * 16);
       ctx().submit_and_wait([&](gpu::CommandList& cmd) {
-        ops(interp).upsample(cmd, 2, src2, cw, ch, dst2, w, h, 2.0f);
-        ops(interp).upsample(cmd, 4, src4, cw, ch, dst4, w, h, 1.0f);
+        ops(interp).upsample(cmd, src2, cw, ch, dst2, w, h, 2.0f);
         ops(interp).upsample_state(cmd, src2, src4, cw, ch, both2, both4, w, h, 2.0f);
       });
       const double sx = double(cw) / w, sy = double(ch) / h;
-      const auto g2 = from_gpu(dst2, n * 2), g4 = from_gpu(dst4, n * 4);
+      const auto g2 = from_gpu(dst2, n * 2), g4 = from_gpu(both4, n * 4);
       EXPECT_TRUE(test::images_near(plane(g2, w, h, 2, 0), ref::resample(a, w, h, sx, sy, 2.0, interp), {5e-4, 1e-5}));
       EXPECT_TRUE(test::images_near(plane(g2, w, h, 2, 1), ref::resample(b, w, h, sx, sy, 2.0, interp), {5e-4, 1e-5}));
-      EXPECT_TRUE(test::images_near(plane(g4, w, h, 4, 0), ref::resample(a, w, h, sx, sy, 1.0, Interp::Bilinear),
-                                    {5e-4, 1e-5}));
-      EXPECT_TRUE(test::images_near(plane(g4, w, h, 4, 2), ref::resample(b, w, h, sx, sy, 1.0, Interp::Bilinear),
-                                    {5e-4, 1e-5}));
-      // Both in one dispatch: the same values as the two kernels, bit for bit.
       EXPECT_EQ(from_gpu(both2, n * 2), g2);
-      EXPECT_EQ(from_gpu(both4, n * 4), g4);
+      const ImageF pa = ref::resample(a, w, h, sx, sy, 1.0, Interp::Bilinear);
+      const ImageF pb = ref::resample(b, w, h, sx, sy, 1.0, Interp::Bilinear);
+      const ImageF* want[4] = {&pa, &pb, &pb, &pa};
+      for (size_t k = 0; k < 4; ++k)
+        EXPECT_TRUE(test::images_near(plane(g4, w, h, 4, k), *want[k], {5e-4, 1e-5})) << "p component " << k;
     }
   }
 }

@@ -64,7 +64,7 @@ struct Tvl1CountPush {
   int32_t count;
 };
 static_assert(sizeof(Tvl1CountPush) == 4);
-// tvl1_upsample_flow.comp and tvl1_upsample_dual.comp have the layout of ImageOps' ResamplePush.
+// tvl1_upsample_flow.comp and tvl1_upsample_state.comp have the layout of ImageOps' ResamplePush.
 
 // Where an indirect dispatch reads its group counts (a VkDispatchIndirectCommand in `args` at
 // `offset` bytes), for the inner iterations gated by the stopping rule.
@@ -141,10 +141,10 @@ class TvL1Ops {
   // of u into u_med (not u) in one dispatch, the same values.
   void dual_median(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& p_out,
                    const gpu::Buffer& u_med, int width, int height, double tau, double theta) const;
-  // channels 2 (u: interpolation of the constructor, gain 1/zoom) or 4 (p: bilinear, gain 1).
-  void upsample(gpu::CommandList& cmd, int channels, const gpu::Buffer& src, int src_width, int src_height,
-                const gpu::Buffer& dst, int dst_width, int dst_height, float gain) const;
-  // Both at once (u as upsample() with 2 channels and `gain`, p as with 4 channels): the same values.
+  // The flow u up one level: the interpolation of the constructor, times gain (1/zoom).
+  void upsample(gpu::CommandList& cmd, const gpu::Buffer& src, int src_width, int src_height, const gpu::Buffer& dst,
+                int dst_width, int dst_height, float gain) const;
+  // u as upsample() and the dual p (bilinear, gain 1: |p| <= 1 stays true) in one dispatch.
   void upsample_state(gpu::CommandList& cmd, const gpu::Buffer& src_u, const gpu::Buffer& src_p, int src_width,
                       int src_height, const gpu::Buffer& dst_u, const gpu::Buffer& dst_p, int dst_width,
                       int dst_height, float gain) const;
@@ -152,7 +152,7 @@ class TvL1Ops {
 
  private:
   gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
-      dual_median_, upsample_u_, upsample_p_, upsample_state_, unpack_;
+      dual_median_, upsample_u_, upsample_state_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
@@ -215,6 +215,8 @@ class TvL1Flow {
   void record_warp(gpu::CommandList& cmd, int level, int warp_index);
   void record_iterations(gpu::CommandList& cmd, int level, int warp_index);
   void record_fixed_steps(gpu::CommandList& cmd, int level);
+  // The level's u from src (barriers before and after): the end of a warp whose u ended elsewhere.
+  void record_copy_into_u(gpu::CommandList& cmd, const gpu::Buffer& src, int level);
 
   gpu::Context& ctx_;
   const ImageOps& ops_;
