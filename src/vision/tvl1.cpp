@@ -56,6 +56,9 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   for (int check = 0; check < 2; ++check)
     primal_[check] = kernel(ctx, ShaderId::tvl1_primal, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
   dual_ = kernel(ctx, ShaderId::tvl1_dual, 3, sizeof(Tvl1DualPush), kLocal2d);
+  for (int check = 0; check < 2; ++check)
+    primal_quad_[check] = kernel(ctx, ShaderId::tvl1_primal_quad, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
+  dual_quad_ = kernel(ctx, ShaderId::tvl1_dual_quad, 3, sizeof(Tvl1DualPush), kLocal2d);
   dual_primal_ = kernel(ctx, ShaderId::tvl1_dual_primal, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
   warp_ = kernel(ctx, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
   warp_primal_ =
@@ -86,6 +89,11 @@ gpu::Groups TvL1Ops::groups(int width, int height) const {
   return CommandList::cover(primal_[0], uint32_t(width), uint32_t(height));
 }
 
+gpu::Groups TvL1Ops::step_groups(int width, int height) const {
+  if (width % 2 != 0) return groups(width, height);
+  return CommandList::cover(primal_quad_[0], (uint32_t(width) + 3) / 4, uint32_t(height));
+}
+
 vk::DeviceSize TvL1Ops::partials_count(int width, int height) {
   const vk::DeviceSize gx = (uint32_t(width) + kLocal2d[0] - 1) / kLocal2d[0];
   const vk::DeviceSize gy = (uint32_t(height) + kLocal2d[1] - 1) / kLocal2d[1];
@@ -108,7 +116,9 @@ void TvL1Ops::blur(CommandList& cmd, int axis, const GaussianTaps& taps, const B
   const uint32_t ow = decimate && axis == 0 ? (uint32_t(width) + 1) / 2 : uint32_t(width);
   const uint32_t oh = decimate && axis == 1 ? (uint32_t(height) + 1) / 2 : uint32_t(height);
   // Without the normalisation the range binding is unused; any buffer fills it.
-  cmd.dispatch(k, {src, dst, taps.buffer(), range ? *range : taps.buffer()}, CommandList::cover(k, ow, oh),
+  const auto along = [](uint32_t n) { return (n + kBlurOutputs - 1) / kBlurOutputs; };
+  cmd.dispatch(k, {src, dst, taps.buffer(), range ? *range : taps.buffer()},
+               CommandList::cover(k, axis == 0 ? along(ow) : ow, axis == 1 ? along(oh) : oh),
                BlurPush{width, height, taps.radius()});
 }
 
@@ -130,9 +140,9 @@ void TvL1Ops::warp_primal(CommandList& cmd, const Buffer& i0, const Buffer& i1, 
 void TvL1Ops::primal(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& terms, const Buffer& partials,
                      int width, int height, double lambda, double theta, bool check, const Indirect* indirect) const {
   const Tvl1PrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta)};
-  const gpu::Kernel& k = primal_[check ? 1 : 0];
+  const gpu::Kernel& k = (width % 2 == 0 ? primal_quad_ : primal_)[check ? 1 : 0];
   if (indirect) cmd.dispatch_indirect(k, {u, p, terms, partials}, *indirect->args, indirect->offset, push);
-  else cmd.dispatch(k, {u, p, terms, partials}, groups(width, height), push);
+  else cmd.dispatch(k, {u, p, terms, partials}, step_groups(width, height), push);
 }
 
 void TvL1Ops::dual(CommandList& cmd, const Buffer& u, const Buffer& p, int width, int height, double tau,
@@ -140,8 +150,9 @@ void TvL1Ops::dual(CommandList& cmd, const Buffer& u, const Buffer& p, int width
   const Tvl1DualPush push{width, height, static_cast<float>(tau / theta)};
   // In place: p twice, read as a texel buffer, written as a storage buffer (see tvl1_dual.comp).
   const Buffer& out = p_out ? *p_out : p;
-  if (indirect) cmd.dispatch_indirect(dual_, {u, p, out}, *indirect->args, indirect->offset, push);
-  else cmd.dispatch(dual_, {u, p, out}, groups(width, height), push);
+  const gpu::Kernel& k = width % 2 == 0 ? dual_quad_ : dual_;
+  if (indirect) cmd.dispatch_indirect(k, {u, p, out}, *indirect->args, indirect->offset, push);
+  else cmd.dispatch(k, {u, p, out}, step_groups(width, height), push);
 }
 
 void TvL1Ops::dual_primal(CommandList& cmd, const Buffer& u_in, const Buffer& p_in, const Buffer& terms,
@@ -433,7 +444,7 @@ void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const int n = params_.iterations_at(s), k = params_.check_every;
-  const gpu::Groups groups = tvl1_.groups(w, h);
+  const gpu::Groups groups = tvl1_.step_groups(w, h);
   const Indirect indirect{&args_, vk::DeviceSize(s) * 4 * sizeof(uint32_t)};
   Tvl1GatePush gate{.mode = 0, .count = int32_t(groups.x * groups.y * TvL1Ops::partial_slots()),
                     .threshold = static_cast<float>(params_.epsilon * params_.epsilon * double(w) * double(h)),

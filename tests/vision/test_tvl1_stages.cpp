@@ -126,10 +126,14 @@ TEST_F(Tvl1Stages, JointRangeAndNormalizeMatchReference) {
 
 // The pyramid's blur passes (both axes, the presmoothing and the zoom sigma, with and without the
 // normalisation folded in) against ref::blur_1d after ref::tvl1_normalize. Tolerance: float accumulation
-// of <= 2r+1 taps over values <= 255 (2e-4), as the image kernels.
+// of <= 2r+1 taps over values <= 255 (2e-4), as the image kernels. Radii 2, 4 and 5 take the shader's
+// register window where the side exceeds 5, and 8 (sigma 2) and short sides (6x4, 3x5) its general
+// path; the awkward sizes leave partial groups of its 4 outputs per invocation.
 TEST_F(Tvl1Stages, BlurMatchesReference) {
-  for (auto [w, h] : test::kAwkwardSizes) {
-    for (double sigma : {0.8, ref::zoom_sigma(0.5), ref::zoom_sigma(0.8)}) {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{6, 4}, {3, 5}});
+  for (auto [w, h] : sizes) {
+    for (double sigma : {0.8, ref::zoom_sigma(0.5), ref::zoom_sigma(0.8), 2.0}) {
       for (int axis : {0, 1}) {
         SCOPED_TRACE(testing::Message() << w << "x" << h << " sigma " << sigma << " axis " << axis);
         const ImageF a = test::random_image(w, h, uint32_t(w + 3 * h), 10.0f, 90.0f);
@@ -153,7 +157,9 @@ TEST_F(Tvl1Stages, BlurMatchesReference) {
 // The zoom-by-1/2 pyramid step as two decimating passes against ref::zoom_out (Gaussian of sigma
 // 0.6 sqrt(3), then bicubic sampling at 2x, 2y), odd and even sizes: the blur tolerance.
 TEST_F(Tvl1Stages, DecimatingBlurIsTheHalvingZoomStep) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{6, 4}, {4, 11}});  // a side of at most 5: the general path
+  for (auto [w, h] : sizes) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
     const ImageF a = test::smooth_random_image(w, h, uint32_t(5 * w + h));
     GaussianTaps taps(ctx(), ref::zoom_sigma(0.5));
@@ -286,11 +292,19 @@ TEST_F(Tvl1Stages, PackedGradientMatchesReference) {
   }
 }
 
+// The sizes of the primal and dual step tests: the awkward (odd-width: one pixel per invocation) sizes
+// and even widths (four pixels per invocation, the last group of a row whole or half).
+std::vector<std::pair<int, int>> step_sizes() {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{2, 3}, {6, 5}, {128, 65}, {640, 479}});
+  return sizes;
+}
+
 // One primal step and one dual step from random states, including pixels with no data term
 // (zero terms) and each branch of the threshold; the per-subgroup partial sums add up to the
 // reference's sum of squared changes. Bounds: expect_step_state_near.
 TEST_F(Tvl1Stages, PrimalAndDualStepsMatchReference) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  for (auto [w, h] : step_sizes()) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
     StepState st = random_step_state(w, h, 11, 20, 30);
     const double lambda = 0.15, theta = 0.3, tau = 0.25;
@@ -316,7 +330,7 @@ TEST_F(Tvl1Stages, PrimalAndDualStepsMatchReference) {
 // The dual step from p into another buffer (the end of a ping-pong of fused steps without a median):
 // the reference's values, the input p untouched.
 TEST_F(Tvl1Stages, DualStepIntoAnotherBufferMatchesReference) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  for (auto [w, h] : step_sizes()) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
     StepState st = random_step_state(w, h, 19, 24, 39);
     const std::vector<float> u_in = st.packed_u(), p_in = st.packed_p();
@@ -349,35 +363,39 @@ TEST_F(Tvl1Stages, FusedDualPrimalStepMatchesReference) {
   }
 }
 
-// Many steps in a row stay with the reference (no drift): 50 primal-dual iterations at 127x129.
+// Many steps in a row stay with the reference (no drift): 50 primal-dual iterations at 127x129 (one
+// pixel per invocation) and 130x129 (four).
 TEST_F(Tvl1Stages, FiftyIterationsStayWithReference) {
-  const int w = 127, h = 129;
-  const ImageF i0 = test::smooth_random_image(w, h, 41), i1 = test::smooth_random_image(w, h, 42);
-  ImageF gx, gy;
-  ref::gradient(i1, gx, gy);
-  ImageF u1(w, h), u2(w, h);
-  ref::DualState p{ImageF(w, h), ImageF(w, h), ImageF(w, h), ImageF(w, h)};
-  const ref::WarpTerms t = ref::tvl1_warp_terms(i0, i1, gx, gy, u1, u2, Interp::Bicubic, true);
-  Buffer bu = to_gpu(pack({&u1, &u2})), bp = to_gpu(pack({&p.p11, &p.p12, &p.p21, &p.p22}));
-  Buffer bt = to_gpu(pack({&t.ix, &t.iy, &t.rho, &t.rho}));
-  Buffer partials = to_gpu(std::vector<float>(TvL1Ops::partials_count(w, h), 0.0f));
-  ctx().submit_and_wait([&](gpu::CommandList& cmd) {
+  for (const int w : {127, 130}) {
+    SCOPED_TRACE(testing::Message() << "width " << w);
+    const int h = 129;
+    const ImageF i0 = test::smooth_random_image(w, h, 41), i1 = test::smooth_random_image(w, h, 42);
+    ImageF gx, gy;
+    ref::gradient(i1, gx, gy);
+    ImageF u1(w, h), u2(w, h);
+    ref::DualState p{ImageF(w, h), ImageF(w, h), ImageF(w, h), ImageF(w, h)};
+    const ref::WarpTerms t = ref::tvl1_warp_terms(i0, i1, gx, gy, u1, u2, Interp::Bicubic, true);
+    Buffer bu = to_gpu(pack({&u1, &u2})), bp = to_gpu(pack({&p.p11, &p.p12, &p.p21, &p.p22}));
+    Buffer bt = to_gpu(pack({&t.ix, &t.iy, &t.rho, &t.rho}));
+    Buffer partials = to_gpu(std::vector<float>(TvL1Ops::partials_count(w, h), 0.0f));
+    ctx().submit_and_wait([&](gpu::CommandList& cmd) {
+      for (int it = 0; it < 50; ++it) {
+        ops().primal(cmd, bu, bp, bt, partials, w, h, 0.15, 0.3, false);
+        // u written by the primal step, read by the dual step
+        cmd.barrier(gpu::Hazard::ComputeToCompute);
+        ops().dual(cmd, bu, bp, w, h, 0.25, 0.3);
+        // p written by the dual step, read by the next primal step
+        cmd.barrier(gpu::Hazard::ComputeToCompute);
+      }
+    });
     for (int it = 0; it < 50; ++it) {
-      ops().primal(cmd, bu, bp, bt, partials, w, h, 0.15, 0.3, false);
-      // u written by the primal step, read by the dual step
-      cmd.barrier(gpu::Hazard::ComputeToCompute);
-      ops().dual(cmd, bu, bp, w, h, 0.25, 0.3);
-      // p written by the dual step, read by the next primal step
-      cmd.barrier(gpu::Hazard::ComputeToCompute);
+      ref::tvl1_primal(u1, u2, p, t, 0.15, 0.3);
+      ref::tvl1_dual(u1, u2, p, 0.25, 0.3);
     }
-  });
-  for (int it = 0; it < 50; ++it) {
-    ref::tvl1_primal(u1, u2, p, t, 0.15, 0.3);
-    ref::tvl1_dual(u1, u2, p, 0.25, 0.3);
+    const auto gu = from_gpu(bu, size_t(w) * size_t(h) * 2);
+    EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 0), u1, {1e-3, 1e-5}));
+    EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 1), u2, {1e-3, 1e-5}));
   }
-  const auto gu = from_gpu(bu, size_t(w) * size_t(h) * 2);
-  EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 0), u1, {1e-3, 1e-5}));
-  EXPECT_TRUE(test::images_near(plane(gu, w, h, 2, 1), u2, {1e-3, 1e-5}));
 }
 
 // The single-workgroup solver of small levels: the same iterations as the reference's loop, stopping at the

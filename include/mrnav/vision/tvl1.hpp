@@ -87,6 +87,9 @@ class TvL1Ops {
   static std::array<uint32_t, 3> local_size();
   static uint32_t partial_slots();
   gpu::Groups groups(int width, int height) const;
+  // The workgroups of primal() and dual() (and so of their indirect arguments): on levels of even width
+  // they run four pixels per invocation (tvl1_primal_quad.comp, tvl1_dual_quad.comp), else one.
+  gpu::Groups step_groups(int width, int height) const;
   // Floats the partials buffer needs for a width x height level (zero it once at setup).
   static vk::DeviceSize partials_count(int width, int height);
   static constexpr uint32_t kRangeGroups = 64;  // partial (min, max) pairs of joint_range's first pass
@@ -98,6 +101,8 @@ class TvL1Ops {
   // One pass of the pyramid's Gaussian (axis 0 = x, 1 = y) over a width x height source; with `range`,
   // the joint normalisation too; with `decimate`, only every other sample along the axis (the output is
   // then (n + 1) / 2 long on it: a zoom-by-1/2 step is an x pass and a y pass that decimate).
+  // Each invocation writes kBlurOutputs consecutive outputs along the axis (tvl1_blur.comp's kOut).
+  static constexpr uint32_t kBlurOutputs = 4;
   void blur(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& dst,
             int width, int height, const gpu::Buffer* range = nullptr, bool decimate = false) const;
   // sampled = (I, Ix, Iy, 0) per pixel of a pyramid level (central differences, as vision::ref::gradient).
@@ -151,7 +156,7 @@ class TvL1Ops {
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
-  gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
+  gpu::Kernel primal_[2], dual_, primal_quad_[2], dual_quad_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
       dual_median_, upsample_u_, upsample_state_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
