@@ -69,6 +69,8 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
     minmax_[f] = kernel(ctx, ShaderId::tvl1_minmax, 4, sizeof(Tvl1CountPush), kLocal1d, {f == 1});
   if (median_radius > 0) {
     median_ = kernel(ctx, ShaderId::tvl1_median, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
+    median_quad_ =
+        kernel(ctx, ShaderId::tvl1_median_quad, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
     dual_median_ =
         kernel(ctx, ShaderId::tvl1_dual_median, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
   }
@@ -175,8 +177,12 @@ void TvL1Ops::solve_small(CommandList& cmd, const Buffer& u, const Buffer& p, co
 
 void TvL1Ops::median(CommandList& cmd, const Buffer& src, const Buffer& dst, int width, int height) const {
   if (median_radius_ <= 0) throw Error("TvL1Ops::median: built without a median radius");
-  cmd.dispatch(median_, {src, dst}, CommandList::cover(median_, uint32_t(width), uint32_t(height)),
-               SizePush{width, height});
+  const SizePush push{width, height};
+  if (width % 2 == 0)  // a 2x2 block per invocation (tvl1_median_quad.comp)
+    cmd.dispatch(median_quad_, {src, dst},
+                 CommandList::cover(median_quad_, uint32_t(width) / 2, (uint32_t(height) + 1) / 2), push);
+  else
+    cmd.dispatch(median_, {src, dst}, CommandList::cover(median_, uint32_t(width), uint32_t(height)), push);
 }
 
 void TvL1Ops::dual_median(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& p_out,

@@ -440,8 +440,11 @@ TEST_F(Tvl1Stages, SmallLevelSolverMatchesReference) {
 }
 
 // Median of each flow component, 3x3 and 5x5, clamped borders: exact (selection moves values only).
+// Odd widths run a pixel per invocation, even ones a 2x2 block (odd heights: a half block at the foot).
 TEST_F(Tvl1Stages, MedianMatchesReferenceExactly) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{2, 1}, {2, 3}, {4, 2}, {6, 5}, {128, 65}, {640, 479}});
+  for (auto [w, h] : sizes) {
     for (int r : {1, 2}) {
       SCOPED_TRACE(testing::Message() << w << "x" << h << " radius " << r);
       const ImageF u1 = test::random_image(w, h, 51, -5.0f, 5.0f), u2 = test::random_image(w, h, 52, -5.0f, 5.0f);

@@ -157,7 +157,7 @@ class TvL1Ops {
 
  private:
   gpu::Kernel primal_[2], dual_, primal_quad_[2], dual_quad_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
-      dual_median_, upsample_u_, upsample_state_, unpack_;
+      median_quad_, dual_median_, upsample_u_, upsample_state_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
