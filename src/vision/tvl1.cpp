@@ -399,9 +399,16 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
   const bool small = w * h <= TvL1Ops::kSmallLevelPixels;
   if (params_.check_every == 0 && !small) {
     // A fixed schedule: the warp with the first primal step, the remaining steps, the last one with the
-    // median (record_fixed_steps).
-    tvl1_.warp_primal(cmd, p0.image[size_t(s)], p1.sampled[size_t(s)], l.u, l.p, terms_, w, h, params_.lambda,
-                      params_.theta);
+    // median (record_fixed_steps). Large levels of even width warp and then take the four-pixel primal step.
+    if (w % 2 == 0 && w * h > TvL1Ops::kWarpPrimalLevelPixels) {
+      tvl1_.warp_terms(cmd, p0.image[size_t(s)], p1.sampled[size_t(s)], l.u, terms_, w, h);
+      // warp terms written, read by the first primal step
+      cmd.barrier(Hazard::ComputeToCompute);
+      tvl1_.primal(cmd, l.u, l.p, terms_, partials_, w, h, params_.lambda, params_.theta, false);
+    } else {
+      tvl1_.warp_primal(cmd, p0.image[size_t(s)], p1.sampled[size_t(s)], l.u, l.p, terms_, w, h,
+                        params_.lambda, params_.theta);
+    }
     // warp terms and u written, read by the next steps
     cmd.barrier(Hazard::ComputeToCompute);
     record_fixed_steps(cmd, s);

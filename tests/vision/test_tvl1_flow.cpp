@@ -157,23 +157,30 @@ TEST_F(Tvl1Flow, WholeFlowMatchesReference) {
   }
 }
 
-// A fixed schedule takes two paths: plain primal and dual dispatches on levels above
-// TvL1Ops::kFusedLevelPixels, fused dual-then-primal steps at and below it. At 240x180 (43200 pixels)
-// the fast preset's finest level is plain and every coarser one fused; both against the reference.
-TEST_F(Tvl1Flow, FixedScheduleOnBothPathsMatchesReference) {
-  const int w = 240, h = 180;
-  ASSERT_GT(w * h, TvL1Ops::kFusedLevelPixels);
-  const ImageF a = test::smooth_random_image(w, h, 19, 2.0);
-  const ImageF b = ref::warp(a, ImageF(w, h, 1.3f), ImageF(w, h, -0.6f), Interp::Bicubic);
-  const TvL1Params params = TvL1Params::preset("fast");
-  ASSERT_EQ(params.check_every, 0);
-  ImageOps ops(ctx());
-  TvL1Flow flow(ctx(), ops, w, h, params);
-  Buffer ba = to_gpu(a), bb = to_gpu(b);
-  ctx().submit_and_wait([&](gpu::CommandList& cmd) { flow.record_pair(cmd, ba, bb); });
-  const FlowDiff d = diff(download_flow(flow), ref::tvl1_flow(a, b, params).flow);
-  EXPECT_LT(d.mean, 1e-3) << "p99 " << d.p99 << " max " << d.max;
-  EXPECT_LT(d.p99, 1e-2) << "mean " << d.mean << " max " << d.max;
+// A fixed schedule takes three paths: on levels above TvL1Ops::kWarpPrimalLevelPixels of even width the
+// warp then a plain primal step, else the warp with the first primal step in one dispatch; then plain
+// primal and dual dispatches on levels above TvL1Ops::kFusedLevelPixels, fused dual-then-primal steps at
+// and below it. At 240x180 (43200 pixels) the fast preset's finest level is plain (the warp fused) and
+// every coarser one fused; at 400x330 (132000) the finest level warps on its own. Both against the
+// reference.
+TEST_F(Tvl1Flow, FixedScheduleOnEveryPathMatchesReference) {
+  for (auto [w, h] : std::vector<std::pair<int, int>>{{240, 180}, {400, 330}}) {
+    SCOPED_TRACE(testing::Message() << w << "x" << h);
+    ASSERT_GT(w * h, TvL1Ops::kFusedLevelPixels);
+    const ImageF a = test::smooth_random_image(w, h, 19, 2.0);
+    const ImageF b = ref::warp(a, ImageF(w, h, 1.3f), ImageF(w, h, -0.6f), Interp::Bicubic);
+    const TvL1Params params = TvL1Params::preset("fast");
+    ASSERT_EQ(params.check_every, 0);
+    ImageOps ops(ctx());
+    TvL1Flow flow(ctx(), ops, w, h, params);
+    Buffer ba = to_gpu(a), bb = to_gpu(b);
+    ctx().submit_and_wait([&](gpu::CommandList& cmd) { flow.record_pair(cmd, ba, bb); });
+    const FlowDiff d = diff(download_flow(flow), ref::tvl1_flow(a, b, params).flow);
+    EXPECT_LT(d.mean, 1e-3) << "p99 " << d.p99 << " max " << d.max;
+    EXPECT_LT(d.p99, 1e-2) << "mean " << d.mean << " max " << d.max;
+  }
+  EXPECT_GT(400 * 330, TvL1Ops::kWarpPrimalLevelPixels);
+  EXPECT_LE(240 * 180, TvL1Ops::kWarpPrimalLevelPixels);
 }
 
 // A stream (video mode): three frames through record_frame (ping-pong pyramids, warm start from the

@@ -113,6 +113,10 @@ class TvL1Ops {
                   const gpu::Buffer& terms, int width, int height) const;
   // Fixed schedules: warp_terms() and then the first primal() (no check) of the warp in one dispatch,
   // the same values; lambda, theta as for primal().
+  // On levels of even width above kWarpPrimalLevelPixels, warp_terms() and the four-pixel primal() are
+  // faster (lavapipe, dispatch and barrier included: 640x480 4.8 against 5.0 to 6.4 ms, 1024x436 7.0
+  // against 9.0; 320x240 and 512x218 even; 160x120 0.37 against 0.31).
+  static constexpr int kWarpPrimalLevelPixels = 131072;
   void warp_primal(gpu::CommandList& cmd, const gpu::Buffer& i0, const gpu::Buffer& i1, const gpu::Buffer& u,
                    const gpu::Buffer& p, const gpu::Buffer& terms, int width, int height, double lambda,
                    double theta) const;
