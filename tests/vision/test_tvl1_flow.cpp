@@ -161,16 +161,18 @@ TEST_F(Tvl1Flow, WholeFlowMatchesReference) {
 // warp then a plain primal step, else the warp with the first primal step in one dispatch; then plain
 // primal and dual dispatches on levels above TvL1Ops::kFusedLevelPixels, fused dual-then-primal steps at
 // and below it. At 240x180 (43200 pixels) the fast preset's finest level is plain (the warp fused) and
-// every coarser one fused; at 400x330 (132000) the finest level warps on its own. Both against the
-// reference.
+// every coarser one fused; at 400x330 (132000) the finest level warps on its own. Two warps at the
+// finest level, so that the state the first one leaves (u and p) counts. Both against the reference.
 TEST_F(Tvl1Flow, FixedScheduleOnEveryPathMatchesReference) {
   for (auto [w, h] : std::vector<std::pair<int, int>>{{240, 180}, {400, 330}}) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
     ASSERT_GT(w * h, TvL1Ops::kFusedLevelPixels);
     const ImageF a = test::smooth_random_image(w, h, 19, 2.0);
     const ImageF b = ref::warp(a, ImageF(w, h, 1.3f), ImageF(w, h, -0.6f), Interp::Bicubic);
-    const TvL1Params params = TvL1Params::preset("fast");
+    TvL1Params params = TvL1Params::preset("fast");
+    params.warps = {2};
     ASSERT_EQ(params.check_every, 0);
+    ASSERT_GT(params.median_radius, 0);
     ImageOps ops(ctx());
     TvL1Flow flow(ctx(), ops, w, h, params);
     Buffer ba = to_gpu(a), bb = to_gpu(b);
