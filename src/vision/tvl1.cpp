@@ -60,6 +60,7 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
     primal_quad_[check] = kernel(ctx, ShaderId::tvl1_primal_quad, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
   dual_quad_ = kernel(ctx, ShaderId::tvl1_dual_quad, 3, sizeof(Tvl1DualPush), kLocal2d);
   dual_primal_ = kernel(ctx, ShaderId::tvl1_dual_primal, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
+  dual_primal_quad_ = kernel(ctx, ShaderId::tvl1_dual_primal_quad, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
   warp_ = kernel(ctx, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
   warp_primal_ =
       kernel(ctx, ShaderId::tvl1_warp_primal, 5, sizeof(Tvl1PrimalPush), kLocal2d, {bicubic, border_mask});
@@ -162,7 +163,8 @@ void TvL1Ops::dual_primal(CommandList& cmd, const Buffer& u_in, const Buffer& p_
                           double tau) const {
   const Tvl1DualPrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta),
                                 static_cast<float>(tau / theta)};
-  cmd.dispatch(dual_primal_, {u_in, p_in, terms, u_out, p_out}, groups(width, height), push);
+  const gpu::Kernel& k = width % 2 == 0 ? dual_primal_quad_ : dual_primal_;
+  cmd.dispatch(k, {u_in, p_in, terms, u_out, p_out}, step_groups(width, height), push);
 }
 
 void TvL1Ops::gate(CommandList& cmd, const Buffer& partials, const Buffer& args, const Buffer& counters,

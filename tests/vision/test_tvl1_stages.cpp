@@ -346,7 +346,7 @@ TEST_F(Tvl1Stages, DualStepIntoAnotherBufferMatchesReference) {
 // included) into the other buffers of a ping-pong, against the reference's dual step then primal step;
 // the input buffers are left as they were. Bounds as for the plain steps.
 TEST_F(Tvl1Stages, FusedDualPrimalStepMatchesReference) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  for (auto [w, h] : step_sizes()) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
     StepState st = random_step_state(w, h, 13, 21, 33);
     const double lambda = 0.15, theta = 0.3, tau = 0.25;

@@ -87,8 +87,8 @@ class TvL1Ops {
   static std::array<uint32_t, 3> local_size();
   static uint32_t partial_slots();
   gpu::Groups groups(int width, int height) const;
-  // The workgroups of primal() and dual() (and so of their indirect arguments): on levels of even width
-  // they run four pixels per invocation (tvl1_primal_quad.comp, tvl1_dual_quad.comp), else one.
+  // The workgroups of primal(), dual() and dual_primal() (and so of the indirect arguments): on levels of
+  // even width they run four pixels per invocation (tvl1_*_quad.comp), else one.
   gpu::Groups step_groups(int width, int height) const;
   // Floats the partials buffer needs for a width x height level (zero it once at setup).
   static vk::DeviceSize partials_count(int width, int height);
@@ -160,8 +160,9 @@ class TvL1Ops {
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
-  gpu::Kernel primal_[2], dual_, primal_quad_[2], dual_quad_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
-      median_quad_, dual_median_, upsample_u_, upsample_state_, unpack_;
+  gpu::Kernel primal_[2], dual_, primal_quad_[2], dual_quad_, dual_primal_, dual_primal_quad_, warp_,
+      warp_primal_, gradient_, gate_, minmax_[2], median_, median_quad_, dual_median_, upsample_u_,
+      upsample_state_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
