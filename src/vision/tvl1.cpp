@@ -93,7 +93,7 @@ gpu::Groups TvL1Ops::groups(int width, int height) const {
 }
 
 gpu::Groups TvL1Ops::step_groups(int width, int height) const {
-  if (width % 2 != 0) return groups(width, height);
+  if (!four_wide(width)) return groups(width, height);
   return CommandList::cover(primal_quad_[0], (uint32_t(width) + 3) / 4, uint32_t(height));
 }
 
@@ -143,7 +143,7 @@ void TvL1Ops::warp_primal(CommandList& cmd, const Buffer& i0, const Buffer& i1, 
 void TvL1Ops::primal(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& terms, const Buffer& partials,
                      int width, int height, double lambda, double theta, bool check, const Indirect* indirect) const {
   const Tvl1PrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta)};
-  const gpu::Kernel& k = (width % 2 == 0 ? primal_quad_ : primal_)[check ? 1 : 0];
+  const gpu::Kernel& k = (four_wide(width) ? primal_quad_ : primal_)[check ? 1 : 0];
   if (indirect) cmd.dispatch_indirect(k, {u, p, terms, partials}, *indirect->args, indirect->offset, push);
   else cmd.dispatch(k, {u, p, terms, partials}, step_groups(width, height), push);
 }
@@ -153,7 +153,7 @@ void TvL1Ops::dual(CommandList& cmd, const Buffer& u, const Buffer& p, int width
   const Tvl1DualPush push{width, height, static_cast<float>(tau / theta)};
   // In place: p twice, read as a texel buffer, written as a storage buffer (see tvl1_dual.comp).
   const Buffer& out = p_out ? *p_out : p;
-  const gpu::Kernel& k = width % 2 == 0 ? dual_quad_ : dual_;
+  const gpu::Kernel& k = four_wide(width) ? dual_quad_ : dual_;
   if (indirect) cmd.dispatch_indirect(k, {u, p, out}, *indirect->args, indirect->offset, push);
   else cmd.dispatch(k, {u, p, out}, step_groups(width, height), push);
 }
@@ -163,7 +163,7 @@ void TvL1Ops::dual_primal(CommandList& cmd, const Buffer& u_in, const Buffer& p_
                           double tau) const {
   const Tvl1DualPrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta),
                                 static_cast<float>(tau / theta)};
-  const gpu::Kernel& k = width % 2 == 0 ? dual_primal_quad_ : dual_primal_;
+  const gpu::Kernel& k = four_wide(width) ? dual_primal_quad_ : dual_primal_;
   cmd.dispatch(k, {u_in, p_in, terms, u_out, p_out}, step_groups(width, height), push);
 }
 
@@ -180,7 +180,7 @@ void TvL1Ops::solve_small(CommandList& cmd, const Buffer& u, const Buffer& p, co
 void TvL1Ops::median(CommandList& cmd, const Buffer& src, const Buffer& dst, int width, int height) const {
   if (median_radius_ <= 0) throw Error("TvL1Ops::median: built without a median radius");
   const SizePush push{width, height};
-  if (width % 2 == 0)  // a 2x2 block per invocation (tvl1_median_quad.comp)
+  if (four_wide(width))  // a 2x2 block per invocation (tvl1_median_quad.comp)
     cmd.dispatch(median_quad_, {src, dst},
                  CommandList::cover(median_quad_, uint32_t(width) / 2, (uint32_t(height) + 1) / 2), push);
   else
@@ -402,7 +402,7 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
   if (params_.check_every == 0 && !small) {
     // A fixed schedule: the warp with the first primal step, the remaining steps, the last one with the
     // median (record_fixed_steps). Large levels of even width warp and then take the four-pixel primal step.
-    if (w % 2 == 0 && w * h > TvL1Ops::kWarpPrimalLevelPixels) {
+    if (TvL1Ops::four_wide(w) && w * h > TvL1Ops::kWarpPrimalLevelPixels) {
       tvl1_.warp_terms(cmd, p0.image[size_t(s)], p1.sampled[size_t(s)], l.u, terms_, w, h);
       // warp terms written, read by the first primal step
       cmd.barrier(Hazard::ComputeToCompute);

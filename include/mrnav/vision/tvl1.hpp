@@ -87,8 +87,11 @@ class TvL1Ops {
   static std::array<uint32_t, 3> local_size();
   static uint32_t partial_slots();
   gpu::Groups groups(int width, int height) const;
-  // The workgroups of primal(), dual() and dual_primal() (and so of the indirect arguments): on levels of
-  // even width they run four pixels per invocation (tvl1_*_quad.comp), else one.
+  // Levels of even width take the tvl1_*_quad.comp kernels: primal(), dual() and dual_primal() four
+  // pixels of a row per invocation, median() a 2x2 block, u read as pixel pairs (one rgba32f texel per
+  // two pixels, which needs every row to start on a texel). Odd widths take one pixel per invocation.
+  static bool four_wide(int width) { return width % 2 == 0; }
+  // The workgroups of primal(), dual() and dual_primal() (and so of the indirect arguments).
   gpu::Groups step_groups(int width, int height) const;
   // Floats the partials buffer needs for a width x height level (zero it once at setup).
   static vk::DeviceSize partials_count(int width, int height);
@@ -131,7 +134,8 @@ class TvL1Ops {
   // distinct buffers), for schedules without the stopping rule, on levels of at most kFusedLevelPixels:
   // on lavapipe (per step, plain kernels against fused, dispatch and barrier included) 160x120 0.45
   // against 0.38 ms, 320x240 1.26 to 1.39 against 1.35 to 1.53, 1024x436 5.8 to 7.1 against 5.8 to 8.3:
-  // the saved dispatch outweighs the extra loads only on small levels.
+  // the saved dispatch outweighs the extra loads only on small levels (one-pixel kernels; re-checked with
+  // the quad kernels in a whole 160x120 stream: 152 to 175 frames/s at this limit, 123 to 166 at 10000).
   static constexpr int kFusedLevelPixels = 40000;
   void dual_primal(gpu::CommandList& cmd, const gpu::Buffer& u_in, const gpu::Buffer& p_in, const gpu::Buffer& terms,
                    const gpu::Buffer& u_out, const gpu::Buffer& p_out, int width, int height, double lambda,
