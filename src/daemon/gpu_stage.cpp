@@ -188,6 +188,7 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   }
   out.sensor_depth_t_ns = frame.depth_t_ns;
   out.gpu_stages.assign(slot.timings().begin(), slot.timings().end());
+  out.gpu_dispatches.assign(slot.dispatch_timings().begin(), slot.dispatch_timings().end());
   out.gpu_ms = 0.0;
   for (const auto& t : out.gpu_stages) out.gpu_ms += t.gpu_ms;
   // Extensions may run more GPU work in collect() and append its stage times: that time is the GPU's,
@@ -253,6 +254,12 @@ void GpuStage::qualify_stage_names(std::vector<gpu::StageTime>& stages) {
 void GpuStage::set_timing(bool on) {
   timing_ = on;
   ctx_.set_timing(on);
+  ring_.set_trace(on && trace_);
+}
+
+void GpuStage::set_trace(bool on) {
+  trace_ = on;
+  ring_.set_trace(timing_ && trace_);
 }
 
 std::vector<ImageF> GpuStage::download_pyramid() const {

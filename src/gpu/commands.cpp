@@ -23,6 +23,7 @@ void CommandList::dispatch(const Kernel& kernel, std::initializer_list<BufferRef
   bind(kernel, buffers, push, push_bytes);
   cmd_.dispatch(groups.x, groups.y, groups.z, *ctx_->device().getDispatcher());
   ++dispatches_;
+  trace(kernel.name());
 }
 
 void CommandList::dispatch_indirect(const Kernel& kernel, std::initializer_list<BufferRef> buffers, const Buffer& args,
@@ -31,6 +32,7 @@ void CommandList::dispatch_indirect(const Kernel& kernel, std::initializer_list<
   bind(kernel, buffers, push, push_bytes);
   cmd_.dispatchIndirect(args.handle(), offset, *ctx_->device().getDispatcher());
   ++dispatches_;
+  trace(kernel.name());
 }
 
 void CommandList::bind(const Kernel& kernel, std::initializer_list<BufferRef> buffers, const void* push,
@@ -123,10 +125,12 @@ void CommandList::copy(const Buffer& src, const Buffer& dst, vk::DeviceSize byte
                        vk::DeviceSize dst_offset) {
   vk::BufferCopy region{.srcOffset = src_offset, .dstOffset = dst_offset, .size = bytes};
   cmd_.copyBuffer(src.handle(), dst.handle(), 1, &region, *ctx_->device().getDispatcher());
+  trace("copy");
 }
 
 void CommandList::fill(const Buffer& dst, uint32_t word) {
   cmd_.fillBuffer(dst.handle(), 0, VK_WHOLE_SIZE, word, *ctx_->device().getDispatcher());
+  trace("fill");
 }
 
 void CommandList::to_general(const Image2D& image) {
@@ -166,25 +170,45 @@ void CommandList::begin_timing() {
   log_->used = 1;
 }
 
-void CommandList::mark(const char* name) {
+void CommandList::mark(const char* name) { write_mark(name, false); }
+
+void CommandList::write_mark(const char* name, bool traced) {
   if (!log_ || !log_->pool || log_->used == 0 || log_->used >= log_->capacity) return;
   cmd_.writeTimestamp(vk::PipelineStageFlagBits::eBottomOfPipe, log_->pool, log_->used, *ctx_->device().getDispatcher());
   log_->names.push_back(name);
+  log_->traced.push_back(traced ? 1 : 0);
   ++log_->used;
 }
 
-void read_timestamps(const Context& ctx, const TimestampLog& log, std::vector<StageTime>& out) {
-  out.clear();
+void read_timestamps(const Context& ctx, TimestampLog& log, std::vector<StageTime>& stages,
+                     std::vector<StageTime>* dispatches) {
+  stages.clear();
+  if (dispatches) dispatches->clear();
   if (!log.pool || log.used < 2) return;
-  std::array<uint64_t, 256> ticks{};
-  const uint32_t n = std::min<uint32_t>(log.used, static_cast<uint32_t>(ticks.size()));
+  const uint32_t n = log.used;
+  log.ticks.resize(n);  // reserved to capacity >= used: no allocation
   const auto* d = ctx.device().getDispatcher();
   const VkResult r = d->vkGetQueryPoolResults(static_cast<VkDevice>(*ctx.device()), static_cast<VkQueryPool>(log.pool),
-                                              0, n, n * sizeof(uint64_t), ticks.data(), sizeof(uint64_t),
+                                              0, n, n * sizeof(uint64_t), log.ticks.data(), sizeof(uint64_t),
                                               VK_QUERY_RESULT_64_BIT);
   if (r != VK_SUCCESS) return;
-  for (uint32_t i = 1; i < n; ++i)
-    out.push_back({log.names[i - 1], static_cast<double>(ticks[i] - ticks[i - 1]) * ctx.timestamp_period_ns() * 1e-6});
+  const double ms_per_tick = ctx.timestamp_period_ns() * 1e-6;
+  // A stage is the time from the previous stage mark to its own: the dispatches traced in between are
+  // its parts, reported once the stage closes.
+  double stage_ms = 0.0;
+  size_t open = dispatches ? dispatches->size() : 0;
+  for (uint32_t i = 1; i < n; ++i) {
+    const double ms = static_cast<double>(log.ticks[i] - log.ticks[i - 1]) * ms_per_tick;
+    stage_ms += ms;
+    if (log.traced[i - 1]) {
+      if (dispatches) dispatches->push_back({log.names[i - 1], ms});
+      continue;
+    }
+    stages.push_back({log.names[i - 1], stage_ms});
+    stage_ms = 0.0;
+    if (dispatches) open = dispatches->size();
+  }
+  if (dispatches) dispatches->resize(open);
 }
 
 }  // namespace mrnav::gpu

@@ -6,7 +6,21 @@
 
 namespace mrnav::gpu {
 
-FrameRing::FrameRing(Context& ctx, uint32_t slots, uint32_t max_marks, uint32_t max_dispatches) : ctx_(ctx) {
+void FrameRing::make_queries(FrameSlot& s, uint32_t capacity) {
+  if (ctx_.has_timestamps()) {
+    s.queries_ = vk::raii::QueryPool(ctx_.device(), {.queryType = vk::QueryType::eTimestamp, .queryCount = capacity});
+    s.log_.pool = *s.queries_;
+    s.log_.capacity = capacity;
+  }
+  s.log_.names.reserve(capacity);
+  s.log_.traced.reserve(capacity);
+  s.log_.ticks.reserve(capacity);
+  s.timings_.reserve(capacity);
+  s.dispatch_timings_.reserve(capacity);
+}
+
+FrameRing::FrameRing(Context& ctx, uint32_t slots, uint32_t max_marks, uint32_t max_dispatches)
+    : ctx_(ctx), max_marks_(max_marks), max_dispatches_(max_dispatches) {
   pool_ = vk::raii::CommandPool(ctx.device(), {.flags = vk::CommandPoolCreateFlagBits::eResetCommandBuffer,
                                                .queueFamilyIndex = ctx.queue_family()});
   vk::raii::CommandBuffers buffers(ctx.device(), {.commandPool = *pool_, .level = vk::CommandBufferLevel::ePrimary,
@@ -15,13 +29,7 @@ FrameRing::FrameRing(Context& ctx, uint32_t slots, uint32_t max_marks, uint32_t 
     auto s = std::make_unique<FrameSlot>();
     s->index_ = i;
     s->fence_ = vk::raii::Fence(ctx.device(), vk::FenceCreateInfo{});
-    if (ctx.has_timestamps()) {
-      s->queries_ = vk::raii::QueryPool(ctx.device(), {.queryType = vk::QueryType::eTimestamp, .queryCount = max_marks + 1});
-      s->log_.pool = *s->queries_;
-      s->log_.capacity = max_marks + 1;
-    }
-    s->log_.names.reserve(max_marks + 1);
-    s->timings_.reserve(max_marks + 1);
+    make_queries(*s, max_marks + 1);
     if (!ctx.has_push_descriptors()) {
       const std::array<vk::DescriptorPoolSize, 2> sizes{
           vk::DescriptorPoolSize{.type = vk::DescriptorType::eStorageBuffer, .descriptorCount = max_dispatches * 8},
@@ -43,6 +51,19 @@ void FrameRing::wait_idle() {
     if (s->in_flight_) (void)wait(*s);
 }
 
+void FrameRing::set_trace(bool on) {
+  if (on == trace_) return;
+  wait_idle();
+  // Room for the stage marks and one timestamp per dispatch, copy or fill (copies and fills are far
+  // fewer than dispatches in every frame mrnav records).
+  const uint32_t capacity = max_marks_ + 2 * max_dispatches_ + 1;
+  for (auto& s : slots_) {
+    if (on && s->log_.capacity < capacity) make_queries(*s, capacity);
+    s->log_.trace = on;
+  }
+  trace_ = on;
+}
+
 Result<FrameSlot*> FrameRing::begin() {
   FrameSlot& s = *slots_[next_frame_ % slots_.size()];
   if (s.in_flight_) {
@@ -60,6 +81,7 @@ Result<FrameSlot*> FrameRing::begin() {
                            s.log_.capacity);
   }
   s.log_.names.clear();
+  s.log_.traced.clear();
   s.log_.used = 0;
   s.cmd_->begin_timing();
   s.cmd_->reset_dispatches();
@@ -90,7 +112,7 @@ Result<> FrameRing::wait(FrameSlot& s, uint64_t timeout_ns) {
     return std::unexpected(GpuError{fmt::format("frame {} did not finish within {} ms", s.frame_, timeout_ns / 1'000'000)});
   MRNAV_VK_CHECK(r);
   s.in_flight_ = false;
-  read_timestamps(ctx_, s.log_, s.timings_);
+  read_timestamps(ctx_, s.log_, s.timings_, &s.dispatch_timings_);
   return {};
 }
 

@@ -387,6 +387,9 @@ ProfileReport Profiler::run() {
   if (!r.timestamps)
     r.not_run.push_back(o.timestamps ? fmt::format("GPU timestamps: {} has none; GPU work is one untimed stage", r.device)
                                      : "GPU timestamps: off (--no-timestamps); GPU work is one untimed stage");
+  r.trace = o.trace && r.timestamps;
+  if (o.trace && !r.timestamps) r.not_run.push_back("trace: needs GPU timestamps");
+  m.gpu->set_trace(r.trace);
 
   // Block schedule: ABBA pairs of (on, off) blocks after the warm-up.
   struct Block {
@@ -486,6 +489,13 @@ ProfileReport Profiler::run() {
       if (m.cpu)
         for (const auto& t : m.cpu->last_times().items()) add_sample(fr, t.name, StageKind::Cpu, t.cpu_ms);
       r.frames.push_back(fr);
+      for (const auto& d : m.out.gpu_dispatches) {
+        auto it = std::find_if(r.dispatches.begin(), r.dispatches.end(), [&](const DispatchStats& x) { return x.name == d.name; });
+        if (it == r.dispatches.end()) it = r.dispatches.insert(r.dispatches.end(), DispatchStats{.name = d.name});
+        it->per_frame += 1.0;  // totals here, per frame below
+        it->mean_ms += d.gpu_ms;
+        it->max_ms = std::max(it->max_ms, d.gpu_ms);
+      }
     }
     if (!o.dump_dir.empty() && o.dump.wants(k)) m.dump(k, r);
     ++k;
@@ -527,6 +537,13 @@ ProfileReport Profiler::run() {
     s.frames = int(per_stage[i].size());
     r.sum_of_stages_ms += s.mean_ms;
   }
+  for (DispatchStats& d : r.dispatches) {
+    d.per_frame /= double(n_frames);
+    d.mean_ms /= double(n_frames);
+    r.dispatch_sum_ms += d.mean_ms;
+  }
+  std::sort(r.dispatches.begin(), r.dispatches.end(),
+            [](const DispatchStats& a, const DispatchStats& b) { return a.mean_ms > b.mean_ms; });
   std::vector<double> fms;
   for (const auto& f : r.frames) fms.push_back(f.frame_ms);
   r.frame_ms = percentiles(fms);

@@ -64,6 +64,20 @@ std::string format_table(const ProfileReport& r) {
     t += fmt::format("profiling on/off by the median frame: {:.3f} / {:.3f} ms, overhead {:.2f}%\n", ov.on_p50_ms,
                      ov.off_p50_ms, ov.overhead_p50_pct);
   }
+  if (r.trace) {
+    double gpu = 0.0;
+    for (const auto& s : r.stages)
+      if (s.kind == StageKind::Gpu) gpu += s.mean_ms;
+    t += fmt::format("\nGPU dispatches (--trace: a timestamp after each), longest first:\n");
+    t += fmt::format("{:<30} {:>9} {:>9} {:>12} {:>9} {:>7}\n", "kernel", "per frame", "ms/frame", "us/dispatch",
+                     "max ms", "of GPU");
+    for (const auto& d : r.dispatches)
+      t += fmt::format("{:<30} {:9.1f} {:9.3f} {:12.1f} {:9.3f} {:6.1f}%\n", d.name, d.per_frame, d.mean_ms,
+                       d.per_frame > 0 ? 1000.0 * d.mean_ms / d.per_frame : 0.0, d.max_ms,
+                       gpu > 0 ? 100.0 * d.mean_ms / gpu : 0.0);
+    t += fmt::format("{:<30} {:>9} {:9.3f} {:>12} {:>9} {:6.1f}%  (GPU stages {:.3f} ms)\n", "sum", "", r.dispatch_sum_ms,
+                     "", "", gpu > 0 ? 100.0 * r.dispatch_sum_ms / gpu : 0.0, gpu);
+  }
   t += fmt::format("dropped {}, errors {}\n", r.dropped, r.errors);
   for (const auto& n : r.not_run) t += fmt::format("not run: {}\n", n);
   return t;
@@ -99,6 +113,12 @@ std::string to_json(const ProfileReport& r) {
     stages[s.name] = e;
   }
   j["stages"] = stages;
+  j["trace"] = r.trace;
+  nlohmann::ordered_json dispatches = nlohmann::ordered_json::array();
+  for (const auto& d : r.dispatches)
+    dispatches.push_back({{"kernel", d.name}, {"per_frame", ms6(d.per_frame)}, {"mean_ms", ms6(d.mean_ms)},
+                          {"max_ms", ms6(d.max_ms)}});
+  j["dispatches"] = dispatches;
   auto fm = percentiles_json(r.frame_ms);
   fm["mean"] = ms6(r.frame_mean_ms);
   j["frame_ms"] = fm;

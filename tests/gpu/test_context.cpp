@@ -215,6 +215,59 @@ TEST_F(Core, TimestampsNameEveryStage) {
   for (const auto& s : t) EXPECT_GE(s.gpu_ms, 0.0);
 }
 
+// A trace: one entry per dispatch, copy and fill, named after its kernel, in order; the stages keep their
+// times (each the sum of its entries, to the tick); entries after the last stage mark belong to no stage
+// and are left out; off again, no entries.
+TEST_F(Core, TraceTimesEveryDispatchInsideTheStages) {
+  if (!ctx().has_timestamps()) GTEST_SKIP() << "device has no compute timestamps";
+  gpu::Kernel k(ctx(), gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8});
+  gpu::FrameRing ring(ctx(), 1, 4, 8);  // fewer marks than the frame's entries: the trace makes room
+  ring.set_trace(true);
+  Buffer src(ctx(), 64 * 64 * 4), gx(ctx(), 64 * 64 * 4), gy(ctx(), 64 * 64 * 4);
+  const int32_t size[2] = {64, 64};
+  for (bool on : {true, false}) {
+    ring.set_trace(on);
+    auto slot = ring.begin();
+    ASSERT_TRUE(slot);
+    auto& cmd = (*slot)->cmd();
+    cmd.fill(src, 0);
+    // src zeroed by the fill, read by the kernel
+    cmd.barrier(gpu::Hazard::TransferToCompute);
+    for (int i = 0; i < 5; ++i) {
+      cmd.dispatch(k, {src, gx, gy}, {4, 4, 1}, size, sizeof(size));
+      cmd.barrier(gpu::Hazard::ComputeToCompute);
+    }
+    cmd.mark("first");
+    cmd.barrier(gpu::Hazard::ComputeToTransfer);
+    cmd.copy(gx, gy, 1024);
+    cmd.mark("second");
+    cmd.fill(gx, 1);  // after the last mark: in no stage
+    ASSERT_TRUE(ring.submit(**slot));
+    ASSERT_TRUE(ring.wait(**slot));
+    const auto& stages = (*slot)->timings();
+    ASSERT_EQ(stages.size(), 2u);
+    EXPECT_STREQ(stages[0].name, "first");
+    EXPECT_STREQ(stages[1].name, "second");
+    const auto& d = (*slot)->dispatch_timings();
+    if (!on) {
+      EXPECT_TRUE(d.empty());
+      continue;
+    }
+    ASSERT_EQ(d.size(), 7u);
+    EXPECT_STREQ(d[0].name, "fill");
+    for (int i = 1; i <= 5; ++i) EXPECT_STREQ(d[size_t(i)].name, "gradient");
+    EXPECT_STREQ(d[6].name, "copy");
+    double first = 0.0;
+    for (int i = 0; i <= 5; ++i) {
+      EXPECT_GE(d[size_t(i)].gpu_ms, 0.0);
+      first += d[size_t(i)].gpu_ms;
+    }
+    EXPECT_LE(first, stages[0].gpu_ms + 1e-9);
+    EXPECT_LE(d[6].gpu_ms, stages[1].gpu_ms + 1e-9);
+    EXPECT_GT(first, 0.0);
+  }
+}
+
 }  // namespace
 
 namespace {

@@ -73,6 +73,8 @@ TEST(ProfileCli, JsonHasEveryStageWithATimeAndTheCsvPlotAndPictures) {
   EXPECT_FALSE(j["device"].get<std::string>().empty());
   EXPECT_EQ(j["frames"], 4);
   EXPECT_EQ(j["validation_errors"], 0);
+  EXPECT_FALSE(j["trace"].get<bool>());
+  EXPECT_TRUE(j["dispatches"].empty());
   EXPECT_GT(j["fps"].get<double>(), 0.0);
   ASSERT_TRUE(j["latency_ms"].contains("p50") && j["latency_ms"].contains("p99"));
   expect_percentiles(j["frame_ms"], "frame_ms");
@@ -119,11 +121,26 @@ TEST(ProfileCli, RealSequenceFromADirectoryWithoutAGoal) {
   MRNAV_REQUIRE_DATA(seq, "flow/sintel-alley_1/final");
   const fs::path dir = test::scratch_dir();
   const Result r = run_mrnav(dir, fmt_args({"profile", "--source", "dir:" + seq.string(), "--size", "160x120", "--frames",
-                                            "3", "--warmup", "1", "--blocks", "1", "--no-overhead", "--json"}));
+                                            "3", "--warmup", "1", "--blocks", "1", "--no-overhead", "--trace", "--json"}));
   ASSERT_EQ(r.status, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["validation_errors"], 0);
   const auto& st = j["stages"];
+  // The trace: the GPU stages' kernels, each dispatched and timed, together within the GPU stages' time.
+  EXPECT_TRUE(j["trace"].get<bool>());
+  double gpu = 0.0, traced = 0.0;
+  for (const auto& [name, s] : st.items())
+    if (s["where"] == "gpu") gpu += s["mean_ms"].get<double>();
+  std::set<std::string> kernels;
+  for (const auto& d : j["dispatches"]) {
+    kernels.insert(d["kernel"].get<std::string>());
+    EXPECT_GT(d["per_frame"].get<double>(), 0.0) << d.dump();
+    EXPECT_GE(d["max_ms"].get<double>(), 0.0) << d.dump();
+    traced += d["mean_ms"].get<double>();
+  }
+  for (const char* want : {"convert_u8", "resample", "flf_label"}) EXPECT_TRUE(kernels.count(want)) << want << " in " << j["dispatches"].dump();
+  EXPECT_GT(traced, 0.0);
+  EXPECT_LE(traced, gpu * 1.0001 + 1e-5);
   for (const char* want : {"convert", "resize", "pyramid", "flf", "lines"}) EXPECT_TRUE(st.contains(want)) << want;
   for (const char* absent : {"matcher", "controller", "grid"}) EXPECT_FALSE(st.contains(absent)) << absent;
   bool said = false;

@@ -45,6 +45,7 @@ Runner setup(CLI::App& cmd) {
   cmd.add_flag("--flow", a->o.flow, "TV-L1 flow on every frame also on a pathway without it (depth-grid, lines; flow-grid has it)");
   cmd.add_flag("--no-timestamps", a->no_timestamps, "No GPU timestamps (the GPU work is one untimed stage)");
   cmd.add_flag("--no-overhead", a->no_overhead, "Skip the profiling-off blocks (no overhead figure)");
+  cmd.add_flag("--trace", a->o.trace, "A GPU timestamp after every dispatch: the time per kernel (costs time itself)");
   return [a] {
     std::smatch m;
     if (!std::regex_match(a->size, m, std::regex(R"((\d{1,5})x(\d{1,5}))")))

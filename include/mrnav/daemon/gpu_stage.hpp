@@ -70,6 +70,7 @@ struct GpuOutput {
   uint32_t dropped_before = 0;  // frames the source lost before this one
   std::vector<gpu::StageTime> gpu_stages;  // GPU time per marked stage (empty without timestamps)
   double gpu_ms = 0.0;          // sum of gpu_stages
+  std::vector<gpu::StageTime> gpu_dispatches;  // with a trace: GPU time per dispatch, copy and fill, by kernel
   StageTimes host_stages;       // CPU time of the host's parts of the stage (empty while timing is off)
   // --- extensions (flow / egomotion / inverse depth / line pixels)
   ImageF depth_lowres_m;               // low-resolution metric depth from optic flow (0 = unknown)
@@ -141,6 +142,8 @@ class GpuStage {
   std::vector<ImageF> download_pyramid() const;
   // Profiling on (default: GPU timestamps, host stage times) or off (neither), from the GPU thread.
   void set_timing(bool on);
+  // With timing on, also a timestamp per dispatch (GpuOutput::gpu_dispatches; `mrnav profile --trace`).
+  void set_trace(bool on);
   // A frame whose GPU work has not finished after this long is an error ("GPU stalled"); default 10 s.
   void set_stall_limit_ns(int64_t ns) { stall_limit_ns_ = ns; }
   bool timing() const { return timing_; }
@@ -174,6 +177,7 @@ class GpuStage {
   bool have_previous_ = false;
   std::vector<std::unique_ptr<GpuExtension>> extensions_;
   bool timing_ = true;
+  bool trace_ = false;
   int64_t stall_limit_ns_ = 10'000'000'000;
   // Which marks each extension made (the count of marks before its record(), then the total) and how
   // many stage times it appended in collect(): to tell a repeated mark name by its owner.

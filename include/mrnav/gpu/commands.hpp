@@ -7,7 +7,11 @@
 // memory is allocated while recording.
 //
 // Timestamps: mark("stage") writes a timestamp that ends `stage`; the first mark after begin ends the
-// first stage, so stage times add up to the frame's GPU time exactly.
+// first stage, so stage times add up to the frame's GPU time exactly. With a trace (FrameRing::set_trace)
+// every dispatch, copy and fill also ends with a timestamp named after its kernel ("copy", "fill"): the
+// stage times stay what they are (each the sum of its entries) and the entries come out beside them,
+// per dispatch, for `mrnav profile --trace`. Each timestamp is a wait for the work before it, so a trace
+// costs time of its own (the profiler measures it).
 #include <cstdint>
 #include <initializer_list>
 #include <string_view>
@@ -46,7 +50,10 @@ struct TimestampLog {
   vk::QueryPool pool{};
   uint32_t capacity = 0;
   uint32_t used = 0;
-  std::vector<const char*> names;  // names[i] is the stage that query i+1 ends; reserved, never grown
+  bool trace = false;              // a timestamp after every dispatch, copy and fill
+  std::vector<const char*> names;  // names[i] is what query i+1 ends; reserved, never grown
+  std::vector<uint8_t> traced;     // traced[i]: query i+1 ends one dispatch (else a stage); reserved
+  std::vector<uint64_t> ticks;     // read back; reserved to capacity
 };
 
 struct StageTime {
@@ -101,6 +108,11 @@ class CommandList {
   void reset_dispatches() { dispatches_ = 0; }
 
  private:
+  // A timestamp ending one dispatch, copy or fill, when tracing.
+  void trace(const char* name) {
+    if (log_ && log_->trace) write_mark(name, true);
+  }
+  void write_mark(const char* name, bool traced);
   // Binds the pipeline, its buffers (pushed or from the pool) and push constants.
   void bind(const Kernel& kernel, std::initializer_list<BufferRef> buffers, const void* push, uint32_t push_bytes);
 
@@ -111,7 +123,9 @@ class CommandList {
   uint32_t dispatches_ = 0;
 };
 
-// Reads a finished command buffer's marks as per-stage GPU times (ms). Empty without timestamps.
-void read_timestamps(const Context& ctx, const TimestampLog& log, std::vector<StageTime>& out);
+// Reads a finished command buffer's marks as per-stage GPU times (ms), and with a trace its dispatches'
+// (those after the last stage mark belong to no stage and are left out). Empty without timestamps.
+void read_timestamps(const Context& ctx, TimestampLog& log, std::vector<StageTime>& stages,
+                     std::vector<StageTime>* dispatches = nullptr);
 
 }  // namespace mrnav::gpu

@@ -21,6 +21,9 @@ class FrameSlot {
   CommandList& cmd() { return *cmd_; }
   // GPU stage times of this slot's last completed frame (valid after wait()).
   const std::vector<StageTime>& timings() const { return timings_; }
+  // With a trace (FrameRing::set_trace): the GPU time of every dispatch, copy and fill of that frame
+  // that a stage mark closed, by kernel name, in order. Empty otherwise.
+  const std::vector<StageTime>& dispatch_timings() const { return dispatch_timings_; }
 
  private:
   friend class FrameRing;
@@ -35,6 +38,7 @@ class FrameSlot {
   TimestampLog log_;
   std::optional<CommandList> cmd_;
   std::vector<StageTime> timings_;
+  std::vector<StageTime> dispatch_timings_;
 };
 
 class FrameRing {
@@ -51,12 +55,20 @@ class FrameRing {
   // Waits for a submitted slot and reads its timestamps; timeout is an error (the GPU stalled).
   Result<> wait(FrameSlot& slot, uint64_t timeout_ns = 5'000'000'000);
   void wait_idle();
+  // A timestamp after every dispatch, copy and fill from the next begin() on (FrameSlot::dispatch_timings).
+  // Turning it on waits for the slots and makes room for a timestamp per dispatch (max_dispatches).
+  void set_trace(bool on);
+  bool trace() const { return trace_; }
 
  private:
+  void make_queries(FrameSlot& slot, uint32_t capacity);
+
   Context& ctx_;
   vk::raii::CommandPool pool_{nullptr};
   std::vector<std::unique_ptr<FrameSlot>> slots_;
   uint64_t next_frame_ = 0;
+  uint32_t max_marks_ = 0, max_dispatches_ = 0;
+  bool trace_ = false;
 };
 
 }  // namespace mrnav::gpu

@@ -22,6 +22,10 @@
 // no stage covers (submit, fence wake-up, glue between stages): "other/unaccounted", reported beside.
 // Latency: capture stamp to the motor command. Per-stage statistics are over the frames it ran in;
 // mean_ms is over every measured frame, so the means add up.
+// Trace (--trace): a timestamp after every dispatch, copy and fill of the GPU stage's command buffer
+// (gpu::FrameRing::set_trace), summed per kernel name: where a stage's time goes. Each timestamp waits
+// for the work before it, so the trace has a cost of its own; it is in the overhead figure. GPU work an
+// extension submits on its own in collect() keeps its stage times and is not traced.
 // Overhead: after the warm-up, blocks of frames (by default single frames) alternate between profiling
 // on (GPU timestamps, CPU timers, per-frame records) and off (none of them: the frame's clock pair
 // only), in ABBA order, so that drift and the scene's changes along the drive fall on both alike; each mode's rate is 1000 / its mean frame time; the same from the
@@ -58,6 +62,7 @@ struct ProfileOptions {
   std::filesystem::path config_file;  // mrnavd configuration; empty: the built-in defaults
   std::filesystem::path goal_file;    // empty: on sim, recorded at the scenario's goal; else none
   bool timestamps = true;   // false: no GPU timestamps (GPU work is then one untimed stage)
+  bool trace = false;       // a timestamp after every GPU dispatch too: the time per kernel (ProfileReport::dispatches)
   bool flow = false;        // TV-L1 on every frame also where the pathway has none (flow-grid has it)
   double speed_mps = 0.3;   // sim: the scripted drive
   double fps = 10.0;        // sim: frames per simulated second (the drive's step = speed / fps)
@@ -87,6 +92,14 @@ struct StageStats {
   int frames = 0;        // measured frames it ran in
 };
 
+// With a trace: one kernel's dispatches (copies and fills as "copy", "fill") over the measured frames.
+struct DispatchStats {
+  std::string name;
+  double per_frame = 0.0;      // dispatches per measured frame
+  double mean_ms = 0.0;        // GPU time per measured frame
+  double max_ms = 0.0;         // the longest single dispatch
+};
+
 struct StageSample {
   int stage;  // index into ProfileReport::stages
   float ms;   // GPU time for a mark, CPU time otherwise
@@ -105,6 +118,9 @@ struct ProfileReport {
   bool timestamps = false;
   int warmup = 0;
   std::vector<StageStats> stages;       // in order of first appearance
+  bool trace = false;
+  std::vector<DispatchStats> dispatches;  // with a trace, longest mean first
+  double dispatch_sum_ms = 0.0;         // their mean_ms added up (the GPU stages less the gaps between dispatches)
   std::vector<std::string> not_run;     // "matcher: no goal (...)"
   std::vector<FrameRecord> frames;      // measured frames, profiling on
   std::vector<StageSample> samples;
