@@ -48,6 +48,10 @@ void ImagePyramid::record(gpu::CommandList& cmd, const gpu::Buffer& image) const
     cmd.barrier(gpu::Hazard::ComputeToCompute);
     const auto& s = geometry_[i - 1];
     const auto& d = geometry_[i];
+    if (params_.eta == 0.5) {  // bicubic sampling at (2x, 2y) returns samples: two decimating passes
+      ops_.zoom_half(cmd, *zoom_, levels_[i - 1], tmp_, levels_[i], s.width, s.height);
+      continue;
+    }
     ops_.gaussian(cmd, *zoom_, levels_[i - 1], tmp_, smooth_, s.width, s.height);
     // smooth_ written by the blur, read by the resample
     cmd.barrier(gpu::Hazard::ComputeToCompute);

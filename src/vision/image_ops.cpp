@@ -16,8 +16,9 @@ ImageOps::ImageOps(gpu::Context& ctx) {
     convert_[f] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::convert_u8, .buffers = 2,
                                               .push_bytes = sizeof(ConvertPush), .spec = {int32_t{f}}});
   for (int a = 0; a < 2; ++a)
-    blur_[a] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::blur_1d, .buffers = 3,
-                                           .push_bytes = sizeof(BlurPush), .spec = {int32_t{a}}});
+    for (int d = 0; d < 2; ++d)
+      blur_[a][d] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::blur_1d, .buffers = 4, .push_bytes = sizeof(BlurPush),
+                                                .spec = {int32_t{a}, false, d == 1}});
   for (int c = 0; c < 2; ++c) {
     resample_[c] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::resample, .buffers = 2,
                                                .push_bytes = sizeof(ResamplePush), .spec = {c == 1}});
@@ -35,10 +36,23 @@ void ImageOps::to_float(gpu::CommandList& cmd, PixelFormat format, const gpu::Bu
 }
 
 void ImageOps::blur_1d(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src,
-                       const gpu::Buffer& dst, int width, int height) const {
-  const auto& k = blur_[axis];
-  cmd.dispatch(k, {src, dst, taps.buffer()}, gpu::CommandList::cover(k, uint32_t(width), uint32_t(height)),
+                       const gpu::Buffer& dst, int width, int height, bool decimate) const {
+  const auto& k = blur_[axis][decimate ? 1 : 0];
+  const uint32_t ow = decimate && axis == 0 ? (uint32_t(width) + 1) / 2 : uint32_t(width);
+  const uint32_t oh = decimate && axis == 1 ? (uint32_t(height) + 1) / 2 : uint32_t(height);
+  const auto along = [](uint32_t n) { return (n + kBlurOutputs - 1) / kBlurOutputs; };
+  // The range binding (the normalisation, off here) is not read; the taps fill it.
+  cmd.dispatch(k, {src, dst, taps.buffer(), taps.buffer()},
+               gpu::CommandList::cover(k, axis == 0 ? along(ow) : ow, axis == 1 ? along(oh) : oh),
                BlurPush{width, height, taps.radius()});
+}
+
+void ImageOps::zoom_half(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src,
+                         const gpu::Buffer& tmp, const gpu::Buffer& dst, int width, int height) const {
+  blur_1d(cmd, 0, taps, src, tmp, width, height, true);
+  // tmp written by the horizontal pass, read by the vertical pass
+  cmd.barrier(gpu::Hazard::ComputeToCompute);
+  blur_1d(cmd, 1, taps, tmp, dst, (width + 1) / 2, height, true);
 }
 
 void ImageOps::gaussian(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src,

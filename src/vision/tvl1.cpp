@@ -82,7 +82,7 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   for (int axis = 0; axis < 2; ++axis)
     for (int mode = 0; mode < 3; ++mode)
       blur_[axis][mode] =
-          kernel(ctx, ShaderId::tvl1_blur, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, mode == 1, mode == 2});
+          kernel(ctx, ShaderId::blur_1d, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, mode == 1, mode == 2});
 }
 
 std::array<uint32_t, 3> TvL1Ops::local_size() { return kLocal2d; }
@@ -119,7 +119,7 @@ void TvL1Ops::blur(CommandList& cmd, int axis, const GaussianTaps& taps, const B
   const uint32_t ow = decimate && axis == 0 ? (uint32_t(width) + 1) / 2 : uint32_t(width);
   const uint32_t oh = decimate && axis == 1 ? (uint32_t(height) + 1) / 2 : uint32_t(height);
   // Without the normalisation the range binding is unused; any buffer fills it.
-  const auto along = [](uint32_t n) { return (n + kBlurOutputs - 1) / kBlurOutputs; };
+  const auto along = [](uint32_t n) { return (n + ImageOps::kBlurOutputs - 1) / ImageOps::kBlurOutputs; };
   cmd.dispatch(k, {src, dst, taps.buffer(), range ? *range : taps.buffer()},
                CommandList::cover(k, axis == 0 ? along(ow) : ow, axis == 1 ? along(oh) : oh),
                BlurPush{width, height, taps.radius()});

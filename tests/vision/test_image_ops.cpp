@@ -71,6 +71,31 @@ TEST_F(ImageOps, GaussianMatchesReference) {
   }
 }
 
+// The zoom-by-1/2 step as two decimating passes: the Gaussian, then every other sample (ref::zoom_out at
+// 0.5, whose bicubic sampling at integer positions returns the samples). With the zoom's taps (radius 5,
+// the register window) and a wider kernel (radius 10, the general path), odd and tiny sizes. Tolerance:
+// float accumulation, as GaussianMatchesReference.
+TEST_F(ImageOps, ZoomHalfMatchesTheReferenceZoomOut) {
+  for (auto [w, h] : test::kAwkwardSizes) {
+    for (double sigma : {ref::zoom_sigma(0.5), 2.5}) {
+      SCOPED_TRACE(testing::Message() << w << "x" << h << " sigma " << sigma);
+      const ImageF img = test::random_image(w, h, uint32_t(3 * w + h));
+      const int ow = ref::zoom_size(w, 0.5), oh = ref::zoom_size(h, 0.5);
+      GaussianTaps taps(ctx(), sigma);
+      Buffer src = to_gpu(img), tmp(ctx(), float_bytes(ow, h)), dst(ctx(), float_bytes(ow, oh));
+      ctx().submit_and_wait([&](gpu::CommandList& cmd) { ops().zoom_half(cmd, taps, src, tmp, dst, w, h); });
+      const ImageF smooth = ref::gaussian(img, sigma);
+      ImageF want(ow, oh);
+      for (int y = 0; y < oh; ++y)
+        for (int x = 0; x < ow; ++x) want(x, y) = smooth(2 * x, 2 * y);
+      EXPECT_TRUE(test::images_near(from_gpu(dst, ow, oh), want, {2e-4, 1e-5}));
+      if (sigma == ref::zoom_sigma(0.5)) {
+        EXPECT_TRUE(test::images_near(from_gpu(dst, ow, oh), ref::zoom_out(img, 0.5), {2e-4, 1e-5}));
+      }
+    }
+  }
+}
+
 // Sampling tolerances: a float32 sample coordinate near x = 640 is exact to ~6e-5 px, and real or smooth
 // random images change by up to ~80 grey levels per pixel, so interpolated values agree to ~5e-3 at worst
 // (2e-5 of the 0-255 range); bilinear/bicubic arithmetic itself adds < 1e-4.

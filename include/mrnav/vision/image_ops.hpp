@@ -55,11 +55,21 @@ class ImageOps {
   // src: height rows of row_bytes bytes (buffer size rounded up to 4 bytes).
   void to_float(gpu::CommandList& cmd, PixelFormat format, const gpu::Buffer& src, int row_bytes,
                 const gpu::Buffer& dst, int width, int height, float scale = 1.0f) const;
+  // One pass of the separable blur (blur_1d.comp; axis 0 = x, 1 = y) over a width x height source; with
+  // `decimate`, only every other sample along the axis (the output is then (n + 1) / 2 long on it).
+  // Each invocation writes kBlurOutputs consecutive outputs along the axis (blur_1d.comp's kOut).
+  static constexpr uint32_t kBlurOutputs = 4;
   void blur_1d(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src,
-               const gpu::Buffer& dst, int width, int height) const;
+               const gpu::Buffer& dst, int width, int height, bool decimate = false) const;
   // Both passes with a barrier between; `tmp` holds the horizontal pass. Ends without a barrier.
   void gaussian(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& tmp,
                 const gpu::Buffer& dst, int width, int height) const;
+  // A pyramid step at zoom 1/2: both passes decimating, dst (width + 1) / 2 x (height + 1) / 2, tmp holding
+  // the (width + 1) / 2 x height x pass; with the taps of ref::zoom_sigma(0.5), ref::zoom_out(src, 0.5)
+  // (the Gaussian, then bicubic sampling at integer positions: the samples themselves). Ends without a
+  // barrier.
+  void zoom_half(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& tmp,
+                 const gpu::Buffer& dst, int width, int height) const;
   void resample(gpu::CommandList& cmd, Interp interp, const gpu::Buffer& src, int src_width, int src_height,
                 const gpu::Buffer& dst, int dst_width, int dst_height, float scale_x, float scale_y,
                 float gain = 1.0f) const;
@@ -70,7 +80,7 @@ class ImageOps {
 
  private:
   gpu::Kernel convert_[4];
-  gpu::Kernel blur_[2];
+  gpu::Kernel blur_[2][2];  // [axis][decimate]
   gpu::Kernel resample_[2];
   gpu::Kernel gradient_;
   gpu::Kernel warp_[2];

@@ -104,8 +104,7 @@ class TvL1Ops {
   // One pass of the pyramid's Gaussian (axis 0 = x, 1 = y) over a width x height source; with `range`,
   // the joint normalisation too; with `decimate`, only every other sample along the axis (the output is
   // then (n + 1) / 2 long on it: a zoom-by-1/2 step is an x pass and a y pass that decimate).
-  // Each invocation writes kBlurOutputs consecutive outputs along the axis (tvl1_blur.comp's kOut).
-  static constexpr uint32_t kBlurOutputs = 4;
+  // blur_1d.comp, as ImageOps::blur_1d, with TV-L1's workgroups and the normalisation.
   void blur(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& dst,
             int width, int height, const gpu::Buffer* range = nullptr, bool decimate = false) const;
   // sampled = (I, Ix, Iy, 0) per pixel of a pyramid level (central differences, as vision::ref::gradient).

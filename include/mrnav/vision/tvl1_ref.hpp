@@ -20,7 +20,7 @@ struct Affine {
   double gain = 1.0;
 };
 Affine tvl1_joint_range(const ImageF& a, const ImageF& b);  // tvl1_minmax.comp
-ImageF tvl1_normalize(const ImageF& img, Affine affine);    // folded into tvl1_blur.comp's first pass
+ImageF tvl1_normalize(const ImageF& img, Affine affine);    // folded into blur_1d.comp's first pass
 
 // tvl1_warp.comp: the per-warp terms. With border_mask, pixels whose x + u(x) leaves
 // [0, w-1] x [0, h-1] get all three terms 0 (no data term there).
@@ -42,7 +42,7 @@ void tvl1_dual(const ImageF& u1, const ImageF& u2, DualState& p, double tau, dou
 // tvl1_median.comp: median of the (2r+1)^2 window, clamped at the border.
 ImageF median(const ImageF& img, int radius);
 
-// Pyramid of one frame (tvl1_blur.comp passes, resample.comp, gradient.comp): level 0 = presmoothed
+// Pyramid of one frame (blur_1d.comp passes, resample.comp, gradient.comp): level 0 = presmoothed
 // full resolution, then IPOL zoom_out; central-difference gradients of every level.
 struct Pyramid {
   std::vector<ImageF> image, grad_x, grad_y;
