@@ -26,8 +26,16 @@ constexpr std::array<uint32_t, 3> kLocal1d{256, 1, 1};  // reductions (a power o
 // tvl1_solve_small.comp: one workgroup per small level (a power of two; on lavapipe each 8 invocations
 // are one coroutine at every barrier, so fewer is cheaper as long as the level keeps them busy).
 constexpr std::array<uint32_t, 3> kLocalSmall{16, 8, 1};
+// The four-pixel steps' shapes (TvL1Ops::quad_shape), widest first, each of kLocal2d's invocations.
+constexpr std::array<std::array<uint32_t, 3>, TvL1Ops::kQuadShapes> kQuadLocal{
+    {{64, 4, 1}, {32, 8, 1}, {16, 16, 1}, {8, 32, 1}}};
 // tvl1_primal.comp writes one partial sum per subgroup into invocations / 4 slots per workgroup.
 constexpr uint32_t kPartialSlots = kLocal2d[0] * kLocal2d[1] / 4;
+static_assert([] {
+  for (const auto& q : kQuadLocal)
+    if (q[0] * q[1] * q[2] != kLocal2d[0] * kLocal2d[1] * kLocal2d[2]) return false;
+  return true;
+}());
 
 Buffer floats(gpu::Context& ctx, LevelSize s, int channels = 1) {
   return Buffer(ctx, float_bytes(s.width, s.height) * vk::DeviceSize(channels));
@@ -56,11 +64,14 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   for (int check = 0; check < 2; ++check)
     primal_[check] = kernel(ctx, ShaderId::tvl1_primal, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
   dual_ = kernel(ctx, ShaderId::tvl1_dual, 3, sizeof(Tvl1DualPush), kLocal2d);
-  for (int check = 0; check < 2; ++check)
-    primal_quad_[check] = kernel(ctx, ShaderId::tvl1_primal_quad, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
-  dual_quad_ = kernel(ctx, ShaderId::tvl1_dual_quad, 3, sizeof(Tvl1DualPush), kLocal2d);
+  for (size_t q = 0; q < kQuadShapes; ++q) {
+    for (int check = 0; check < 2; ++check)
+      primal_quad_[q][check] =
+          kernel(ctx, ShaderId::tvl1_primal_quad, 4, sizeof(Tvl1PrimalPush), kQuadLocal[q], {check == 1});
+    dual_quad_[q] = kernel(ctx, ShaderId::tvl1_dual_quad, 3, sizeof(Tvl1DualPush), kQuadLocal[q]);
+    dual_primal_quad_[q] = kernel(ctx, ShaderId::tvl1_dual_primal_quad, 5, sizeof(Tvl1DualPrimalPush), kQuadLocal[q]);
+  }
   dual_primal_ = kernel(ctx, ShaderId::tvl1_dual_primal, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
-  dual_primal_quad_ = kernel(ctx, ShaderId::tvl1_dual_primal_quad, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
   warp_ = kernel(ctx, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
   warp_primal_ =
       kernel(ctx, ShaderId::tvl1_warp_primal, 5, sizeof(Tvl1PrimalPush), kLocal2d, {bicubic, border_mask});
@@ -92,15 +103,30 @@ gpu::Groups TvL1Ops::groups(int width, int height) const {
   return CommandList::cover(primal_[0], uint32_t(width), uint32_t(height));
 }
 
+size_t TvL1Ops::quad_shape(int width, int height) {
+  const uint64_t cols = (uint64_t(width) + 3) / 4, rows = uint64_t(height);
+  const auto padded = [&](const std::array<uint32_t, 3>& l) {
+    return (cols + l[0] - 1) / l[0] * l[0] * ((rows + l[1] - 1) / l[1] * l[1]);
+  };
+  size_t best = 0;
+  for (size_t q = 1; q < kQuadShapes; ++q)
+    if (padded(kQuadLocal[q]) < padded(kQuadLocal[best])) best = q;
+  return best;
+}
+
 gpu::Groups TvL1Ops::step_groups(int width, int height) const {
   if (!four_wide(width)) return groups(width, height);
-  return CommandList::cover(primal_quad_[0], (uint32_t(width) + 3) / 4, uint32_t(height));
+  return CommandList::cover(dual_quad_[quad_shape(width, height)], (uint32_t(width) + 3) / 4, uint32_t(height));
 }
 
 vk::DeviceSize TvL1Ops::partials_count(int width, int height) {
-  const vk::DeviceSize gx = (uint32_t(width) + kLocal2d[0] - 1) / kLocal2d[0];
-  const vk::DeviceSize gy = (uint32_t(height) + kLocal2d[1] - 1) / kLocal2d[1];
-  return gx * gy * kPartialSlots;
+  // The most workgroups any shape of the steps takes at this size.
+  const auto count = [](uint32_t cols, uint32_t rows, const std::array<uint32_t, 3>& l) {
+    return vk::DeviceSize((cols + l[0] - 1) / l[0]) * vk::DeviceSize((rows + l[1] - 1) / l[1]);
+  };
+  vk::DeviceSize most = count(uint32_t(width), uint32_t(height), kLocal2d);
+  for (const auto& l : kQuadLocal) most = std::max(most, count((uint32_t(width) + 3) / 4, uint32_t(height), l));
+  return most * kPartialSlots;
 }
 
 void TvL1Ops::joint_range(CommandList& cmd, const Buffer& a, const Buffer& b, int n, const Buffer& range_partials,
@@ -143,7 +169,7 @@ void TvL1Ops::warp_primal(CommandList& cmd, const Buffer& i0, const Buffer& i1, 
 void TvL1Ops::primal(CommandList& cmd, const Buffer& u, const Buffer& p, const Buffer& terms, const Buffer& partials,
                      int width, int height, double lambda, double theta, bool check, const Indirect* indirect) const {
   const Tvl1PrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta)};
-  const gpu::Kernel& k = (four_wide(width) ? primal_quad_ : primal_)[check ? 1 : 0];
+  const gpu::Kernel& k = (four_wide(width) ? primal_quad_[quad_shape(width, height)] : primal_)[check ? 1 : 0];
   if (indirect) cmd.dispatch_indirect(k, {u, p, terms, partials}, *indirect->args, indirect->offset, push);
   else cmd.dispatch(k, {u, p, terms, partials}, step_groups(width, height), push);
 }
@@ -153,7 +179,7 @@ void TvL1Ops::dual(CommandList& cmd, const Buffer& u, const Buffer& p, int width
   const Tvl1DualPush push{width, height, static_cast<float>(tau / theta)};
   // In place: p twice, read as a texel buffer, written as a storage buffer (see tvl1_dual.comp).
   const Buffer& out = p_out ? *p_out : p;
-  const gpu::Kernel& k = four_wide(width) ? dual_quad_ : dual_;
+  const gpu::Kernel& k = four_wide(width) ? dual_quad_[quad_shape(width, height)] : dual_;
   if (indirect) cmd.dispatch_indirect(k, {u, p, out}, *indirect->args, indirect->offset, push);
   else cmd.dispatch(k, {u, p, out}, step_groups(width, height), push);
 }
@@ -163,7 +189,7 @@ void TvL1Ops::dual_primal(CommandList& cmd, const Buffer& u_in, const Buffer& p_
                           double tau) const {
   const Tvl1DualPrimalPush push{width, height, static_cast<float>(lambda * theta), static_cast<float>(theta),
                                 static_cast<float>(tau / theta)};
-  const gpu::Kernel& k = four_wide(width) ? dual_primal_quad_ : dual_primal_;
+  const gpu::Kernel& k = four_wide(width) ? dual_primal_quad_[quad_shape(width, height)] : dual_primal_;
   cmd.dispatch(k, {u_in, p_in, terms, u_out, p_out}, step_groups(width, height), push);
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <set>
 #include <tuple>
 
 #include <gtest/gtest.h>
@@ -293,11 +294,27 @@ TEST_F(Tvl1Stages, PackedGradientMatchesReference) {
 }
 
 // The sizes of the primal and dual step tests: the awkward (odd-width: one pixel per invocation) sizes
-// and even widths (four pixels per invocation, the last group of a row whole or half).
+// and even widths (four pixels per invocation, the last group of a row whole or half), in each of the
+// workgroup shapes of the four-pixel steps (2x3: 64x4, 6x5: 32x8, 40x30: 16x16, 160x120: 8x32).
 std::vector<std::pair<int, int>> step_sizes() {
   auto sizes = test::kAwkwardSizes;
-  sizes.insert(sizes.end(), {{2, 3}, {6, 5}, {128, 65}, {640, 479}});
+  sizes.insert(sizes.end(), {{2, 3}, {6, 5}, {40, 30}, {128, 65}, {160, 120}, {640, 479}});
   return sizes;
+}
+
+// The four-pixel steps' workgroup shape pads the level least, the widest among equals: 32x8 groups at
+// 640x480 (160 invocations a row, no padding), 8x32 at 160x120 (40 a row: 40 x 128 against 64 x 120),
+// 16x16 at 320x240 (80 x 240), 64x4 at 1024x436 (256 x 436 against 256 x 440).
+TEST(Tvl1Shapes, TheStepsTakeTheLeastPaddedWorkgroupShape) {
+  std::set<size_t> seen;
+  for (auto [w, h] : step_sizes())
+    if (TvL1Ops::four_wide(w)) seen.insert(TvL1Ops::quad_shape(w, h));
+  EXPECT_EQ(seen.size(), TvL1Ops::kQuadShapes) << "the step tests miss a shape";
+  EXPECT_EQ(TvL1Ops::quad_shape(640, 480), 1u);
+  EXPECT_EQ(TvL1Ops::quad_shape(160, 120), 3u);
+  EXPECT_EQ(TvL1Ops::quad_shape(320, 240), 2u);
+  EXPECT_EQ(TvL1Ops::quad_shape(1024, 436), 0u);
+  EXPECT_EQ(TvL1Ops::quad_shape(6, 5), 1u);  // 32x8, 16x16 and 8x32 pad alike: the widest
 }
 
 // One primal step and one dual step from random states, including pixels with no data term

@@ -91,6 +91,12 @@ class TvL1Ops {
   // pixels of a row per invocation, median() a 2x2 block, u read as pixel pairs (one rgba32f texel per
   // two pixels, which needs every row to start on a texel). Odd widths take one pixel per invocation.
   static bool four_wide(int width) { return width % 2 == 0; }
+  // The four-pixel steps run in one of kQuadShapes workgroup shapes (all of local_size()'s invocations):
+  // the one that pads the level's (width / 4) x height invocations least, the widest among equals. On a
+  // CPU device the padding lanes cost nearly as much as real ones: at 160x120 (40 invocations a row)
+  // 32x8 groups run 64 a row, 8x32 groups 40.
+  static constexpr size_t kQuadShapes = 4;
+  static size_t quad_shape(int width, int height);
   // The workgroups of primal(), dual() and dual_primal() (and so of the indirect arguments).
   gpu::Groups step_groups(int width, int height) const;
   // Floats the partials buffer needs for a width x height level (zero it once at setup).
@@ -163,7 +169,8 @@ class TvL1Ops {
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
-  gpu::Kernel primal_[2], dual_, primal_quad_[2], dual_quad_, dual_primal_, dual_primal_quad_, warp_,
+  gpu::Kernel primal_quad_[kQuadShapes][2], dual_quad_[kQuadShapes], dual_primal_quad_[kQuadShapes];
+  gpu::Kernel primal_[2], dual_, dual_primal_, warp_,
       warp_primal_, gradient_, gate_, minmax_[2], median_, median_quad_, dual_median_, upsample_u_,
       upsample_state_, unpack_;
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
