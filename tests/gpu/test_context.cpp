@@ -110,6 +110,54 @@ TEST(ShaderBindings, ReadFromTheSpirv) {
   EXPECT_THROW(gpu::shader_bindings(gpu::ShaderCode{"bad", not_spirv, 6}), Error);
 }
 
+// Hand-made SPIR-V modules of one binding, to reach the refusals no shader of ours can: an image type,
+// a pointer to it, a variable of that pointer with its binding and set decorations. Only the words
+// shader_bindings reads are filled (ids: 2 the image, 3 the pointer, 4 the variable).
+std::vector<uint32_t> one_binding(uint32_t storage_class, uint32_t dim, uint32_t sampled, uint32_t format,
+                                  uint32_t set = 0, uint32_t binding = 7) {
+  constexpr uint32_t kOpTypeImage = 25, kOpTypePointer = 32, kOpVariable = 59, kOpDecorate = 71;
+  auto op = [](uint32_t count, uint32_t code) { return (count << 16) | code; };
+  return {0x07230203u, 0x00010000u, 0u, 5u, 0u,                       // header, id bound 5
+          op(4, kOpDecorate), 4, 33, binding,                          // Binding
+          op(4, kOpDecorate), 4, 34, set,                              // DescriptorSet
+          op(9, kOpTypeImage), 2, 1, dim, 0, 0, 0, sampled, format,    // %2 = OpTypeImage %1 dim ... format
+          op(4, kOpTypePointer), 3, storage_class, 2,                  // %3 = pointer to %2
+          op(4, kOpVariable), 3, 4, storage_class};                    // %4 = variable of %3
+}
+
+void expect_refusal(const std::vector<uint32_t>& words, const std::string& says) {
+  try {
+    (void)gpu::shader_bindings(gpu::ShaderCode{"handmade", words.data(), words.size()});
+    ADD_FAILURE() << "accepted; expected: " << says;
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("handmade"), std::string::npos) << e.what();
+  }
+}
+
+// What a kernel cannot bind is refused when the shader is read, naming the shader and the binding.
+TEST(ShaderBindings, RefusesWhatKernelsCannotBind) {
+  using F = vk::Format;
+  constexpr uint32_t kUniformConstant = 0, kUniform = 2, kBuffer = 5, k2D = 1, kStorage = 2, kSampled = 1;
+  constexpr uint32_t kR32f = 3, kRgba8 = 4;
+  // The module itself is sound: as a storage texel buffer (r32f) at binding 7 it reads.
+  const auto good = one_binding(kUniformConstant, kBuffer, kStorage, kR32f);
+  const std::vector<F> want{F::eUndefined, F::eUndefined, F::eUndefined, F::eUndefined,
+                            F::eUndefined, F::eUndefined, F::eUndefined, F::eR32Sfloat};
+  EXPECT_EQ(gpu::shader_bindings(gpu::ShaderCode{"handmade", good.data(), good.size()}), want);
+  expect_refusal(one_binding(kUniform, kBuffer, kStorage, kR32f), "binding 7 is not a storage buffer");
+  expect_refusal(one_binding(kUniformConstant, k2D, kStorage, kR32f), "binding 7 is a sampler or image");
+  expect_refusal(one_binding(kUniformConstant, kBuffer, kSampled, kR32f), "binding 7 is a sampler or image");
+  expect_refusal(one_binding(kUniformConstant, kBuffer, kStorage, kRgba8), "binding 7 has texel format 4");
+  expect_refusal(one_binding(kUniformConstant, kBuffer, kStorage, kR32f, 1), "binding 7 is in set 1");
+  auto truncated = good;
+  truncated.pop_back();
+  expect_refusal(truncated, "truncated instruction");
+  auto past = good;
+  past[3] = 4;  // the variable's id 4 is past a bound of 4
+  expect_refusal(past, "id 4 past the bound");
+}
+
 TEST_F(Core, KernelRejectsTooFewBindingsForItsShader) {
   EXPECT_THROW(gpu::Kernel(ctx(), gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 2, .push_bytes = 8}),
                Error);
