@@ -3,7 +3,8 @@
 // GpuStage::process, must give metric obstacle depth that agrees with the renderer's truth at the frame
 // the depth belongs to (GpuOutput::depth_stamp), and must say how far a turn in place has carried that
 // depth without measuring it (GpuOutput::depth_carried_turn_rad: the matcher ignores such depth). Its
-// grid matches are tested in closed loop (test_closed_loop.cpp) and by the sweep (README).
+// grid matches are tested in closed loop (test_closed_loop.cpp) and by the sweep (README); the matcher's
+// carried flag on the renderer's depth here.
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -16,6 +17,7 @@
 #include "mrnav/daemon/gpu_stage.hpp"
 #include "mrnav/nav/flow_grid.hpp"
 #include "mrnav/nav/mission.hpp"
+#include "mrnav/nav/pathways.hpp"
 #include "mrnav/sim/renderer.hpp"
 #include "mrnav/sim/scenario.hpp"
 #include "mrnav/sim/scene.hpp"
@@ -137,6 +139,50 @@ TEST_F(FlowGrid, DepthCarriedThroughATurnInPlaceSaysHowFarItTurned) {
   // 30 degrees, never more.
   EXPECT_GE(rad2deg(end_of_turn), 20.0);
   EXPECT_LE(rad2deg(end_of_turn), 30.0 + 1e-6);
+}
+
+// The flow-grid matcher marks a match of depth the egomotion carried there unmeasured (more than 1 cm
+// driven or 1 degree turned since it was measured) as carried, and depth measured where it was taken
+// not: the controller's verification trusts only the latter (test_controller.cpp). Depth turned past
+// 10 degrees unmeasured is not matched at all. The goal and the current view are the renderer's depth
+// 1 m before lab-6m's goal, as optic-flow depth (the flow itself is tested above).
+TEST(FlowGridMatcher, MarksMatchesOfCarriedDepth) {
+  const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
+  const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 320, 240);
+  const sim::Scene scene(s);
+  const Intrinsics k = c.camera.intrinsics.scaled(80, 60);
+  sim::Renderer r(scene, k, {1, 1, {}, s.seed});
+  sim::RenderedFrame rf;
+  r.render(sim::camera_pose(s.robot.goal * Pose2{-1.0, 0.0, 0.0}, s.camera.mount), 1, false, rf);
+  daemon::GpuOutput out;
+  out.width = 320, out.height = 240;
+  out.depth_lowres_m = rf.depth;
+  out.depth_lowres_intrinsics = k;
+  out.depth_stamp = out.stamp = {1, 0};
+  const Goal goal = goal_from_frames(c, out, nullptr);
+  ASSERT_TRUE(goal.flow_grid.has_value());
+  NavPathway p = make_pathway("flow-grid", c, goal);
+  robot::RobotState robot;
+  struct Case {
+    double m, deg;
+    bool valid, carried;
+  };
+  uint64_t id = 1;
+  for (const Case& k2 : {Case{0.0, 0.0, true, false}, Case{0.005, 0.5, true, false}, Case{0.05, 0.0, true, true},
+                         Case{0.0, 2.0, true, true}, Case{0.0, 12.0, false, false}}) {
+    SCOPED_TRACE(testing::Message() << "carried " << k2.m << " m, " << k2.deg << " deg");
+    ++id;
+    out.depth_stamp = out.stamp = {id, int64_t(id) * 100'000'000};
+    out.depth_carried_m = k2.m;
+    out.depth_carried_turn_rad = deg2rad(k2.deg);
+    robot.sips = id, robot.t_ns = out.stamp.t_ns;
+    const daemon::MatchResult m = p.parts.matcher->match(out, robot);
+    ASSERT_EQ(m.valid, k2.valid);
+    EXPECT_EQ(m.carried, k2.carried);
+    if (m.valid) {
+      EXPECT_LT(m.goal_in_robot.translation().norm(), 0.1) << "the same view: the goal where it was";
+    }
+  }
 }
 
 }  // namespace
