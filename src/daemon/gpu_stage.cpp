@@ -148,15 +148,8 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
     const LevelSize& b = sizes_[k];
     // level k-1 written by the previous step, read by the blur
     cmd.barrier(Hazard::ComputeToCompute);
-    if (shape_.zoom == 0.5) {  // bicubic sampling at (2x, 2y) returns samples: two decimating passes
-      ops_.zoom_half(cmd, *level_taps_[k - 1], pyr.levels[k - 1], tmp_, pyr.levels[k], a.width, a.height);
-      continue;
-    }
-    ops_.gaussian(cmd, *level_taps_[k - 1], pyr.levels[k - 1], tmp_, smooth_, a.width, a.height);
-    // smooth_ written by the blur, read by the resample
-    cmd.barrier(Hazard::ComputeToCompute);
-    const float s = float(1.0 / shape_.zoom);
-    ops_.resample(cmd, Interp::Bicubic, smooth_, a.width, a.height, pyr.levels[k], b.width, b.height, s, s);
+    ops_.zoom_out(cmd, *level_taps_[k - 1], pyr.levels[k - 1], tmp_, smooth_, pyr.levels[k], a.width, a.height,
+                  b.width, b.height, shape_.zoom);
   }
   if (sizes_.size() > 1) cmd.mark("pyramid");
 

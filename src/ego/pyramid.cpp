@@ -48,15 +48,8 @@ void ImagePyramid::record(gpu::CommandList& cmd, const gpu::Buffer& image) const
     cmd.barrier(gpu::Hazard::ComputeToCompute);
     const auto& s = geometry_[i - 1];
     const auto& d = geometry_[i];
-    if (params_.eta == 0.5) {  // bicubic sampling at (2x, 2y) returns samples: two decimating passes
-      ops_.zoom_half(cmd, *zoom_, levels_[i - 1], tmp_, levels_[i], s.width, s.height);
-      continue;
-    }
-    ops_.gaussian(cmd, *zoom_, levels_[i - 1], tmp_, smooth_, s.width, s.height);
-    // smooth_ written by the blur, read by the resample
-    cmd.barrier(gpu::Hazard::ComputeToCompute);
-    ops_.resample(cmd, vision::Interp::Bicubic, smooth_, s.width, s.height, levels_[i], d.width, d.height,
-                  float(1.0 / params_.eta), float(1.0 / params_.eta));
+    ops_.zoom_out(cmd, *zoom_, levels_[i - 1], tmp_, smooth_, levels_[i], s.width, s.height, d.width, d.height,
+                  params_.eta);
   }
   // every level written, read by the estimator
   cmd.barrier(gpu::Hazard::ComputeToCompute);

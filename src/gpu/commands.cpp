@@ -154,6 +154,7 @@ void CommandList::copy(const Buffer& src, const Image2D& dst) {
                              .imageOffset = {0, 0, 0}, .imageExtent = {dst.width(), dst.height(), 1}};
   cmd_.copyBufferToImage(src.handle(), dst.handle(), vk::ImageLayout::eGeneral, 1, &region,
                          *ctx_->device().getDispatcher());
+  trace("copy");
 }
 
 void CommandList::copy(const Image2D& src, const Buffer& dst) {
@@ -162,6 +163,7 @@ void CommandList::copy(const Image2D& src, const Buffer& dst) {
                              .imageOffset = {0, 0, 0}, .imageExtent = {src.width(), src.height(), 1}};
   cmd_.copyImageToBuffer(src.handle(), vk::ImageLayout::eGeneral, dst.handle(), 1, &region,
                          *ctx_->device().getDispatcher());
+  trace("copy");
 }
 
 void CommandList::begin_timing() {

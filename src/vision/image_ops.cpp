@@ -1,5 +1,9 @@
 #include "mrnav/vision/image_ops.hpp"
 
+#include <fmt/core.h>
+
+#include "mrnav/core/error.hpp"
+
 namespace mrnav::vision {
 
 using gpu::KernelDesc;
@@ -38,13 +42,16 @@ void ImageOps::to_float(gpu::CommandList& cmd, PixelFormat format, const gpu::Bu
 void ImageOps::blur_1d(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src,
                        const gpu::Buffer& dst, int width, int height, bool decimate) const {
   const auto& k = blur_[axis][decimate ? 1 : 0];
+  // The range binding (the normalisation, off here) is not read; the taps fill it.
+  cmd.dispatch(k, {src, dst, taps.buffer(), taps.buffer()}, blur_groups(k, axis, width, height, decimate),
+               BlurPush{width, height, taps.radius()});
+}
+
+gpu::Groups ImageOps::blur_groups(const gpu::Kernel& k, int axis, int width, int height, bool decimate) {
   const uint32_t ow = decimate && axis == 0 ? (uint32_t(width) + 1) / 2 : uint32_t(width);
   const uint32_t oh = decimate && axis == 1 ? (uint32_t(height) + 1) / 2 : uint32_t(height);
   const auto along = [](uint32_t n) { return (n + kBlurOutputs - 1) / kBlurOutputs; };
-  // The range binding (the normalisation, off here) is not read; the taps fill it.
-  cmd.dispatch(k, {src, dst, taps.buffer(), taps.buffer()},
-               gpu::CommandList::cover(k, axis == 0 ? along(ow) : ow, axis == 1 ? along(oh) : oh),
-               BlurPush{width, height, taps.radius()});
+  return gpu::CommandList::cover(k, axis == 0 ? along(ow) : ow, axis == 1 ? along(oh) : oh);
 }
 
 void ImageOps::zoom_half(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src,
@@ -53,6 +60,23 @@ void ImageOps::zoom_half(gpu::CommandList& cmd, const GaussianTaps& taps, const 
   // tmp written by the horizontal pass, read by the vertical pass
   cmd.barrier(gpu::Hazard::ComputeToCompute);
   blur_1d(cmd, 1, taps, tmp, dst, (width + 1) / 2, height, true);
+}
+
+void ImageOps::zoom_out(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src,
+                        const gpu::Buffer& tmp, const gpu::Buffer& smooth, const gpu::Buffer& dst, int width,
+                        int height, int dst_width, int dst_height, double zoom) const {
+  if (zoom == 0.5) {  // bicubic sampling at (2x, 2y) returns samples: two decimating passes
+    if (dst_width != (width + 1) / 2 || dst_height != (height + 1) / 2)
+      throw Error(fmt::format("ImageOps::zoom_out: {}x{} at zoom 1/2 is {}x{}, not {}x{}", width, height,
+                              (width + 1) / 2, (height + 1) / 2, dst_width, dst_height));
+    zoom_half(cmd, taps, src, tmp, dst, width, height);
+    return;
+  }
+  gaussian(cmd, taps, src, tmp, smooth, width, height);
+  // smooth written by the blur, read by the resample
+  cmd.barrier(gpu::Hazard::ComputeToCompute);
+  const float s = static_cast<float>(1.0 / zoom);
+  resample(cmd, Interp::Bicubic, smooth, width, height, dst, dst_width, dst_height, s, s);
 }
 
 void ImageOps::gaussian(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src,

@@ -142,13 +142,9 @@ void TvL1Ops::blur(CommandList& cmd, int axis, const GaussianTaps& taps, const B
                    int width, int height, const Buffer* range, bool decimate) const {
   if (range && decimate) throw Error("TvL1Ops::blur: normalisation and decimation are not combined");
   const gpu::Kernel& k = blur_[axis][range ? 1 : decimate ? 2 : 0];
-  const uint32_t ow = decimate && axis == 0 ? (uint32_t(width) + 1) / 2 : uint32_t(width);
-  const uint32_t oh = decimate && axis == 1 ? (uint32_t(height) + 1) / 2 : uint32_t(height);
   // Without the normalisation the range binding is unused; any buffer fills it.
-  const auto along = [](uint32_t n) { return (n + ImageOps::kBlurOutputs - 1) / ImageOps::kBlurOutputs; };
   cmd.dispatch(k, {src, dst, taps.buffer(), range ? *range : taps.buffer()},
-               CommandList::cover(k, axis == 0 ? along(ow) : ow, axis == 1 ? along(oh) : oh),
-               BlurPush{width, height, taps.radius()});
+               ImageOps::blur_groups(k, axis, width, height, decimate), BlurPush{width, height, taps.radius()});
 }
 
 void TvL1Ops::gradient(CommandList& cmd, const Buffer& image, const Buffer& sampled, int width, int height) const {

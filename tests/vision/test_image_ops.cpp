@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/core/io.hpp"
 #include "mrnav/vision/image_ops.hpp"
 #include "test_support.hpp"
@@ -133,6 +134,28 @@ TEST_F(ImageOps, ZoomOutPyramidMatchesReference) {
     ops().resample(cmd, Interp::Bicubic, smooth, 127, 129, dst, ow, oh, 2.0f, 2.0f);
   });
   EXPECT_TRUE(test::images_near(from_gpu(dst, ow, oh), ref::zoom_out(img, eta), kSampleTol));
+}
+
+// The pyramid step of the GPU stage and the egomotion, both of its paths (decimating passes at 1/2, the
+// Gaussian and a resampling otherwise) against ref::zoom_out; at 1/2 a destination of another size is
+// refused.
+TEST_F(ImageOps, ZoomOutStepMatchesReferenceAtEveryZoom) {
+  const ImageF img = test::smooth_random_image(127, 129, 6);
+  Buffer src = to_gpu(img), tmp(ctx(), float_bytes(127, 129)), smooth(ctx(), float_bytes(127, 129));
+  for (double eta : {0.5, 0.8, 0.37}) {
+    SCOPED_TRACE(testing::Message() << "zoom " << eta);
+    const int ow = ref::zoom_size(127, eta), oh = ref::zoom_size(129, eta);
+    GaussianTaps taps(ctx(), ref::zoom_sigma(eta));
+    Buffer dst(ctx(), float_bytes(ow, oh));
+    ctx().submit_and_wait(
+        [&](gpu::CommandList& cmd) { ops().zoom_out(cmd, taps, src, tmp, smooth, dst, 127, 129, ow, oh, eta); });
+    EXPECT_TRUE(test::images_near(from_gpu(dst, ow, oh), ref::zoom_out(img, eta), kSampleTol));
+  }
+  GaussianTaps taps(ctx(), ref::zoom_sigma(0.5));
+  Buffer dst(ctx(), float_bytes(64, 64));
+  EXPECT_THROW(ctx().submit_and_wait(
+                   [&](gpu::CommandList& cmd) { ops().zoom_out(cmd, taps, src, tmp, smooth, dst, 127, 129, 63, 65, 0.5); }),
+               mrnav::Error);
 }
 
 TEST_F(ImageOps, GradientMatchesReference) {

@@ -58,7 +58,6 @@ class FrameRing {
   // A timestamp after every dispatch, copy and fill from the next begin() on (FrameSlot::dispatch_timings).
   // Turning it on waits for the slots and makes room for a timestamp per dispatch (max_dispatches).
   void set_trace(bool on);
-  bool trace() const { return trace_; }
 
  private:
   void make_queries(FrameSlot& slot, uint32_t capacity);

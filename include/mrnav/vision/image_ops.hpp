@@ -59,6 +59,8 @@ class ImageOps {
   // `decimate`, only every other sample along the axis (the output is then (n + 1) / 2 long on it).
   // Each invocation writes kBlurOutputs consecutive outputs along the axis (blur_1d.comp's kOut).
   static constexpr uint32_t kBlurOutputs = 4;
+  // The workgroups of a blur_1d.comp pass of kernel k (any workgroup size) over a width x height source.
+  static gpu::Groups blur_groups(const gpu::Kernel& k, int axis, int width, int height, bool decimate);
   void blur_1d(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src,
                const gpu::Buffer& dst, int width, int height, bool decimate = false) const;
   // Both passes with a barrier between; `tmp` holds the horizontal pass. Ends without a barrier.
@@ -70,6 +72,12 @@ class ImageOps {
   // barrier.
   void zoom_half(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& tmp,
                  const gpu::Buffer& dst, int width, int height) const;
+  // A pyramid step at any zoom (ref::zoom_out with the taps of ref::zoom_sigma(zoom)): zoom_half at 1/2,
+  // else the Gaussian into `smooth` (tmp holding its x pass) and bicubic resampling into dst_width x
+  // dst_height. tmp and smooth hold width x height. Ends without a barrier.
+  void zoom_out(gpu::CommandList& cmd, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& tmp,
+                const gpu::Buffer& smooth, const gpu::Buffer& dst, int width, int height, int dst_width,
+                int dst_height, double zoom) const;
   void resample(gpu::CommandList& cmd, Interp interp, const gpu::Buffer& src, int src_width, int src_height,
                 const gpu::Buffer& dst, int dst_width, int dst_height, float scale_x, float scale_y,
                 float gain = 1.0f) const;
