@@ -87,7 +87,9 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
         kernel(ctx, ShaderId::tvl1_dual_median, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
   }
   upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample_flow, 2, sizeof(ResamplePush), kLocal2d, {bicubic});
-  upsample_state_ = kernel(ctx, ShaderId::tvl1_upsample_state, 4, sizeof(ResamplePush), kLocal2d, {bicubic});
+  for (int half = 0; half < 2; ++half)
+    upsample_state_[half] =
+        kernel(ctx, ShaderId::tvl1_upsample_state, 4, sizeof(ResamplePush), kLocal2d, {bicubic, half == 1});
   unpack_ = kernel(ctx, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
   solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
   for (int axis = 0; axis < 2; ++axis)
@@ -228,8 +230,11 @@ void TvL1Ops::upsample(CommandList& cmd, const Buffer& src, int src_width, int s
 void TvL1Ops::upsample_state(CommandList& cmd, const Buffer& src_u, const Buffer& src_p, int src_width,
                              int src_height, const Buffer& dst_u, const Buffer& dst_p, int dst_width, int dst_height,
                              float gain) const {
-  cmd.dispatch(upsample_state_, {src_u, src_p, dst_u, dst_p},
-               CommandList::cover(upsample_state_, uint32_t(dst_width), uint32_t(dst_height)),
+  const bool half = dst_width == 2 * src_width && dst_height == 2 * src_height;
+  const gpu::Kernel& k = upsample_state_[half];
+  cmd.dispatch(k, {src_u, src_p, dst_u, dst_p},
+               half ? CommandList::cover(k, uint32_t(src_width), uint32_t(src_height))
+                    : CommandList::cover(k, uint32_t(dst_width), uint32_t(dst_height)),
                ResamplePush{src_width, src_height, dst_width, dst_height, float(src_width) / float(dst_width),
                             float(src_height) / float(dst_height), gain});
 }

@@ -508,9 +508,12 @@ TEST_F(Tvl1Stages, LastDualStepWithMedianMatchesReference) {
 // Up one level: the flow (2 channels, bicubic or bilinear, gain 1/zoom) alone and with the dual
 // variable (4 channels, bilinear, gain 1) in one dispatch, against ref::resample per channel, the flow
 // of both kernels bit for bit the same. The float sample coordinate x * scale near x = 640 is off by
-// ~4e-5 px; these fields change by up to ~3 per px, times the gain 2: 5e-4.
+// ~4e-5 px; these fields change by up to ~3 per px, times the gain 2: 5e-4. Even sizes take the 2x2-block
+// path of upsample_state (destination exactly twice the source), the others and 40x31 the one-pixel path.
 TEST_F(Tvl1Stages, UpsampleMatchesReference) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{2, 2}, {6, 4}, {40, 30}, {40, 31}, {160, 120}, {640, 480}});
+  for (auto [w, h] : sizes) {
     for (auto interp : {Interp::Bicubic, Interp::Bilinear}) {
       const int cw = ref::zoom_size(w, 0.5), ch = ref::zoom_size(h, 0.5);
       SCOPED_TRACE(testing::Message() << cw << "x" << ch << " -> " << w << "x" << h << " interp " << int(interp));

@@ -162,7 +162,8 @@ class TvL1Ops {
   // The flow u up one level: the interpolation of the constructor, times gain (1/zoom).
   void upsample(gpu::CommandList& cmd, const gpu::Buffer& src, int src_width, int src_height, const gpu::Buffer& dst,
                 int dst_width, int dst_height, float gain) const;
-  // u as upsample() and the dual p (bilinear, gain 1: |p| <= 1 stays true) in one dispatch.
+  // u as upsample() and the dual p (bilinear, gain 1: |p| <= 1 stays true) in one dispatch; a 2x2 block
+  // per invocation when the destination is exactly twice the source (the same values).
   void upsample_state(gpu::CommandList& cmd, const gpu::Buffer& src_u, const gpu::Buffer& src_p, int src_width,
                       int src_height, const gpu::Buffer& dst_u, const gpu::Buffer& dst_p, int dst_width,
                       int dst_height, float gain) const;
@@ -172,7 +173,7 @@ class TvL1Ops {
   gpu::Kernel primal_quad_[kQuadShapes][2], dual_quad_[kQuadShapes], dual_primal_quad_[kQuadShapes];
   gpu::Kernel primal_[2], dual_, dual_primal_, warp_,
       warp_primal_, gradient_, gate_, minmax_[2], median_, median_quad_, dual_median_, upsample_u_,
-      upsample_state_, unpack_;
+      upsample_state_[2], unpack_;  // upsample_state_: [one pixel, 2x2 block at 1/2]
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
