@@ -1,5 +1,5 @@
-// Median selection networks for tvl1_median.comp and tvl1_dual_median.comp: the compare-exchanges of Batcher's odd-even merge
-// sort for 16 (32) inputs with the 7 (7) missing inputs taken as +infinity, pruned backwards to those the
+// Median selection networks for the median kernels (tvl1_median*.comp, tvl1_dual_median*.comp): the
+// compare-exchanges of Batcher's odd-even merge sort for 16 (32) inputs with the 7 (7) missing inputs taken as +infinity, pruned backwards to those the
 // middle output depends on; checked against sorting on random inputs. On the variables v[0..n-1]:
 //   CX(a, b): v[a], v[b] = min, max;   MN(a, b): v[a] = min only;   MX(a, b): v[b] = max only.
 // Every index is a constant, so the window stays in registers (no scratch memory, no dynamic indexing).
@@ -56,6 +56,47 @@ vec2 tvl1_median_at(ivec2 q, int w, int h) {
   MEDIAN25_NETWORK
   return MEDIAN25_RESULT;
 #undef S
+}
+#endif
+
+// The 2x2-block median of the quad kernels (tvl1_median_quad.comp, tvl1_dual_median_quad.comp) on levels
+// of even width, from an rgba32f texel buffer of pixel pairs named by TVL1_MEDIAN_PAIRS (declared, with
+// kRadius, before the include). tvl1_median_window loads the block's window, 3 texel loads per row of
+// its 2 kRadius + 2 rows: c[j][k] = u at column x0 - 2 + k (k = 0 .. 5) of row y0 - kRadius + j
+// (clamped), x0 = 2 tx; columns past the image repeat its first or last pixel, rows past kRadius * 2 + 1
+// are unused. tvl1_median_block applies the selection network of tvl1_median_at to each pixel of the
+// block: exactly the same values.
+#ifdef TVL1_MEDIAN_PAIRS
+void tvl1_median_window(int tx, int y0, int w, int h, out vec2 c[6][6]) {
+  const int row = w / 2;  // texels per row
+  const bool left = tx > 0, right = tx < row - 1;
+  for (int j = 0; j < 2 * kRadius + 2; ++j) {
+    const int t = clamp(y0 - kRadius + j, 0, h - 1) * row + tx;
+    const vec4 m = imageLoad(TVL1_MEDIAN_PAIRS, t);
+    const vec4 l = left ? imageLoad(TVL1_MEDIAN_PAIRS, t - 1) : m.xyxy;
+    const vec4 r = right ? imageLoad(TVL1_MEDIAN_PAIRS, t + 1) : m.zwzw;
+    c[j][0] = l.xy, c[j][1] = l.zw, c[j][2] = m.xy, c[j][3] = m.zw, c[j][4] = r.xy, c[j][5] = r.zw;
+  }
+}
+
+// m[oy][ox]: the median at (x0 + ox, y0 + oy).
+void tvl1_median_block(const vec2 c[6][6], out vec2 m[2][2]) {
+  for (int oy = 0; oy < 2; ++oy)
+    for (int ox = 0; ox < 2; ++ox) {
+      if (kRadius == 1) {
+        vec2 v[9];
+        for (int j = 0; j < 3; ++j)
+          for (int k = 0; k < 3; ++k) v[3 * j + k] = c[oy + j][1 + ox + k];
+        MEDIAN9_NETWORK
+        m[oy][ox] = MEDIAN9_RESULT;
+      } else {
+        vec2 v[25];
+        for (int j = 0; j < 5; ++j)
+          for (int k = 0; k < 5; ++k) v[5 * j + k] = c[oy + j][ox + k];
+        MEDIAN25_NETWORK
+        m[oy][ox] = MEDIAN25_RESULT;
+      }
+    }
 }
 #endif
 

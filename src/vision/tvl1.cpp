@@ -85,6 +85,8 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
         kernel(ctx, ShaderId::tvl1_median_quad, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
     dual_median_ =
         kernel(ctx, ShaderId::tvl1_dual_median, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
+    dual_median_quad_ =
+        kernel(ctx, ShaderId::tvl1_dual_median_quad, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
   }
   upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample_flow, 2, sizeof(ResamplePush), kLocal2d, {bicubic});
   for (int half = 0; half < 2; ++half)
@@ -216,8 +218,12 @@ void TvL1Ops::dual_median(CommandList& cmd, const Buffer& u, const Buffer& p, co
   if (median_radius_ <= 0) throw Error("TvL1Ops::dual_median: built without a median radius");
   if (&u_med == &u) throw Error("TvL1Ops::dual_median: the median cannot be written over its input");
   // p read as a texel buffer, written as a storage buffer (see tvl1_dual_median.comp)
-  cmd.dispatch(dual_median_, {u, p, p_out, u_med}, groups(width, height),
-               Tvl1DualPush{width, height, static_cast<float>(tau / theta)});
+  const Tvl1DualPush push{width, height, static_cast<float>(tau / theta)};
+  if (four_wide(width))  // a 2x2 block per invocation (tvl1_dual_median_quad.comp)
+    cmd.dispatch(dual_median_quad_, {u, p, p_out, u_med},
+                 CommandList::cover(dual_median_quad_, uint32_t(width) / 2, (uint32_t(height) + 1) / 2), push);
+  else
+    cmd.dispatch(dual_median_, {u, p, p_out, u_med}, groups(width, height), push);
 }
 
 void TvL1Ops::upsample(CommandList& cmd, const Buffer& src, int src_width, int src_height, const Buffer& dst,

@@ -477,8 +477,11 @@ TEST_F(Tvl1Stages, MedianMatchesReferenceExactly) {
 // The fused end of a fixed-schedule warp: p as the reference's dual step (expect_step_state_near's
 // 1e-6), in place and into another buffer (the end of a ping-pong, the input then untouched), the median
 // of u exact, u itself untouched; 3x3 and 5x5.
+// Odd widths take the one-pixel kernel, even widths the 2x2-block one.
 TEST_F(Tvl1Stages, LastDualStepWithMedianMatchesReference) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{2, 1}, {2, 3}, {4, 2}, {6, 5}, {128, 65}, {640, 479}});
+  for (auto [w, h] : sizes) {
     for (int r : {1, 2}) {
       for (bool in_place : {true, false}) {
         SCOPED_TRACE(testing::Message() << w << "x" << h << " radius " << r << " in place " << in_place);

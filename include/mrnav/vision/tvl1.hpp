@@ -156,7 +156,7 @@ class TvL1Ops {
                    const gpu::Buffer& counters, const Tvl1SolveSmallPush& push) const;
   void median(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& dst, int width, int height) const;
   // Fixed schedules with a median: the warp's last dual() (from p into p_out, which may be p) and median()
-  // of u into u_med (not u) in one dispatch, the same values.
+  // of u into u_med (not u) in one dispatch, the same values; a 2x2 block per invocation at even widths.
   void dual_median(gpu::CommandList& cmd, const gpu::Buffer& u, const gpu::Buffer& p, const gpu::Buffer& p_out,
                    const gpu::Buffer& u_med, int width, int height, double tau, double theta) const;
   // The flow u up one level: the interpolation of the constructor, times gain (1/zoom).
@@ -171,9 +171,9 @@ class TvL1Ops {
 
  private:
   gpu::Kernel primal_quad_[kQuadShapes][2], dual_quad_[kQuadShapes], dual_primal_quad_[kQuadShapes];
-  gpu::Kernel primal_[2], dual_, dual_primal_, warp_,
-      warp_primal_, gradient_, gate_, minmax_[2], median_, median_quad_, dual_median_, upsample_u_,
-      upsample_state_[2], unpack_;  // upsample_state_: [one pixel, 2x2 block at 1/2]
+  gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
+      median_quad_, dual_median_, dual_median_quad_, upsample_u_, unpack_;
+  gpu::Kernel upsample_state_[2];  // [one pixel, 2x2 block at 1/2]
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
   int median_radius_;
