@@ -17,8 +17,10 @@ GaussianTaps::GaussianTaps(gpu::Context& ctx, double sigma, int radius)
 
 ImageOps::ImageOps(gpu::Context& ctx) {
   for (int f = 0; f < 4; ++f)
-    convert_[f] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::convert_u8, .buffers = 2,
-                                              .push_bytes = sizeof(ConvertPush), .spec = {int32_t{f}}});
+    for (int quad = 0; quad < 2; ++quad)
+      convert_[quad][f] =
+          gpu::Kernel(ctx, KernelDesc{.shader = quad ? ShaderId::convert_u8_quad : ShaderId::convert_u8, .buffers = 2,
+                                      .push_bytes = sizeof(ConvertPush), .spec = {int32_t{f}}});
   for (int a = 0; a < 2; ++a)
     for (int d = 0; d < 2; ++d)
       blur_[a][d] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::blur_1d, .buffers = 4, .push_bytes = sizeof(BlurPush),
@@ -34,8 +36,10 @@ ImageOps::ImageOps(gpu::Context& ctx) {
 
 void ImageOps::to_float(gpu::CommandList& cmd, PixelFormat format, const gpu::Buffer& src, int row_bytes,
                         const gpu::Buffer& dst, int width, int height, float scale) const {
-  const auto& k = convert_[static_cast<int>(format)];
-  cmd.dispatch(k, {src, dst}, gpu::CommandList::cover(k, uint32_t(width), uint32_t(height)),
+  // Four pixels per invocation when every row starts on a word and ends on a texel of four floats.
+  const bool quad = width % 4 == 0 && row_bytes % 4 == 0;
+  const auto& k = convert_[quad][static_cast<int>(format)];
+  cmd.dispatch(k, {src, dst}, gpu::CommandList::cover(k, uint32_t(quad ? width / 4 : width), uint32_t(height)),
                ConvertPush{width, height, row_bytes, scale});
 }
 

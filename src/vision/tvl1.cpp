@@ -93,6 +93,7 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
     upsample_state_[half] =
         kernel(ctx, ShaderId::tvl1_upsample_state, 4, sizeof(ResamplePush), kLocal2d, {bicubic, half == 1});
   unpack_ = kernel(ctx, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
+  unpack_quad_ = kernel(ctx, ShaderId::tvl1_unpack_quad, 3, sizeof(Tvl1CountPush), kLocal1d);
   solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
   for (int axis = 0; axis < 2; ++axis)
     for (int mode = 0; mode < 3; ++mode)
@@ -246,7 +247,10 @@ void TvL1Ops::upsample_state(CommandList& cmd, const Buffer& src_u, const Buffer
 }
 
 void TvL1Ops::unpack(CommandList& cmd, const Buffer& src, const Buffer& u, const Buffer& v, int n) const {
-  cmd.dispatch(unpack_, {src, u, v}, CommandList::cover(unpack_, uint32_t(n)), Tvl1CountPush{n});
+  if (n % 4 == 0)  // four pixels per invocation (tvl1_unpack_quad.comp)
+    cmd.dispatch(unpack_quad_, {src, u, v}, CommandList::cover(unpack_quad_, uint32_t(n) / 4), Tvl1CountPush{n});
+  else
+    cmd.dispatch(unpack_, {src, u, v}, CommandList::cover(unpack_, uint32_t(n)), Tvl1CountPush{n});
 }
 
 // ---------------------------------------------------------------------------------------------------

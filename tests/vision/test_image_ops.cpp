@@ -43,11 +43,15 @@ std::vector<uint8_t> random_bytes(size_t n, uint32_t seed) {
 }
 
 // 8-bit grey, YUYV and RGB/BGR to float; rows padded as V4L2 may pad them. Exact up to float rounding.
+// Widths and row lengths that are multiples of 4 take the four-pixel kernel (rows padded by 0 or 4
+// bytes), the others the one-pixel kernel (rows padded by 3 bytes).
 TEST_F(ImageOps, ConvertEveryFormatMatchesReference) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{4, 1}, {8, 3}, {20, 7}, {320, 240}});
+  for (auto [w, h] : sizes) {
     for (auto fmt : {PixelFormat::Grey, PixelFormat::Yuyv, PixelFormat::Rgb24, PixelFormat::Bgr24}) {
       SCOPED_TRACE(testing::Message() << w << "x" << h << " format " << int(fmt));
-      const int row = w * bytes_per_pixel(fmt) + 3;  // padded rows
+      const int row = w * bytes_per_pixel(fmt) + (w % 4 != 0 ? 3 : w % 8 == 0 ? 0 : 4);  // padded rows
       auto bytes = random_bytes(size_t(row) * size_t(h), uint32_t(w * 31 + h + int(fmt)));
       Buffer src(ctx(), (bytes.size() + 3) / 4 * 4), dst(ctx(), float_bytes(w, h));
       gpu::upload(ctx(), src, bytes.data(), bytes.size());

@@ -543,13 +543,16 @@ TEST_F(Tvl1Stages, UpsampleMatchesReference) {
   }
 }
 
+// One pixel per invocation at 13x7, four at 16x5 and 320x240.
 TEST_F(Tvl1Stages, UnpackIsExact) {
-  const int w = 13, h = 7;
-  const ImageF a = test::random_image(w, h, 71, -9.0f, 9.0f), b = test::random_image(w, h, 72, -9.0f, 9.0f);
-  Buffer src = to_gpu(pack({&a, &b})), u(ctx(), a.bytes()), v(ctx(), b.bytes());
-  ctx().submit_and_wait([&](gpu::CommandList& cmd) { ops().unpack(cmd, src, u, v, w * h); });
-  EXPECT_TRUE(test::images_near(image_from_gpu(u, w, h), a, {0, 0}));
-  EXPECT_TRUE(test::images_near(image_from_gpu(v, w, h), b, {0, 0}));
+  for (auto [w, h] : {std::pair{13, 7}, std::pair{16, 5}, std::pair{320, 240}}) {
+    SCOPED_TRACE(testing::Message() << w << "x" << h);
+    const ImageF a = test::random_image(w, h, 71, -9.0f, 9.0f), b = test::random_image(w, h, 72, -9.0f, 9.0f);
+    Buffer src = to_gpu(pack({&a, &b})), u(ctx(), a.bytes()), v(ctx(), b.bytes());
+    ctx().submit_and_wait([&](gpu::CommandList& cmd) { ops().unpack(cmd, src, u, v, w * h); });
+    EXPECT_TRUE(test::images_near(image_from_gpu(u, w, h), a, {0, 0}));
+    EXPECT_TRUE(test::images_near(image_from_gpu(v, w, h), b, {0, 0}));
+  }
 }
 
 // The gate: arm, then checks that stop (zero the arguments) exactly when the sum of the partial sums is

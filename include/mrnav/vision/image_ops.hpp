@@ -87,7 +87,7 @@ class ImageOps {
             const gpu::Buffer& v, const gpu::Buffer& dst, int width, int height) const;
 
  private:
-  gpu::Kernel convert_[4];
+  gpu::Kernel convert_[2][4];  // [one pixel, four pixels][format]
   gpu::Kernel blur_[2][2];  // [axis][decimate]
   gpu::Kernel resample_[2];
   gpu::Kernel gradient_;

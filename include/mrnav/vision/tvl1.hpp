@@ -167,12 +167,13 @@ class TvL1Ops {
   void upsample_state(gpu::CommandList& cmd, const gpu::Buffer& src_u, const gpu::Buffer& src_p, int src_width,
                       int src_height, const gpu::Buffer& dst_u, const gpu::Buffer& dst_p, int dst_width,
                       int dst_height, float gain) const;
+  // The packed flow (u1, u2) to planar u and v, n pixels (four per invocation when n is a multiple of 4).
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
   gpu::Kernel primal_quad_[kQuadShapes][2], dual_quad_[kQuadShapes], dual_primal_quad_[kQuadShapes];
   gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
-      median_quad_, dual_median_, dual_median_quad_, upsample_u_, unpack_;
+      median_quad_, dual_median_, dual_median_quad_, upsample_u_, unpack_, unpack_quad_;
   gpu::Kernel upsample_state_[2];  // [one pixel, 2x2 block at 1/2]
   gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
   gpu::Kernel solve_small_;
