@@ -70,6 +70,7 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
           kernel(ctx, ShaderId::tvl1_primal_quad, 4, sizeof(Tvl1PrimalPush), kQuadLocal[q], {check == 1});
     dual_quad_[q] = kernel(ctx, ShaderId::tvl1_dual_quad, 3, sizeof(Tvl1DualPush), kQuadLocal[q]);
     dual_primal_quad_[q] = kernel(ctx, ShaderId::tvl1_dual_primal_quad, 5, sizeof(Tvl1DualPrimalPush), kQuadLocal[q]);
+    gradient_quad_[q] = kernel(ctx, ShaderId::tvl1_gradient_quad, 2, sizeof(SizePush), kQuadLocal[q]);
   }
   dual_primal_ = kernel(ctx, ShaderId::tvl1_dual_primal, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
   warp_ = kernel(ctx, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
@@ -153,6 +154,12 @@ void TvL1Ops::blur(CommandList& cmd, int axis, const GaussianTaps& taps, const B
 }
 
 void TvL1Ops::gradient(CommandList& cmd, const Buffer& image, const Buffer& sampled, int width, int height) const {
+  if (width % 4 == 0) {  // four pixels per invocation (tvl1_gradient_quad.comp), in the steps' shapes
+    const gpu::Kernel& k = gradient_quad_[quad_shape(width, height)];
+    cmd.dispatch(k, {image, sampled}, CommandList::cover(k, uint32_t(width) / 4, uint32_t(height)),
+                 SizePush{width, height});
+    return;
+  }
   cmd.dispatch(gradient_, {image, sampled}, groups(width, height), SizePush{width, height});
 }
 

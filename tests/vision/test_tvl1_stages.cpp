@@ -276,9 +276,12 @@ TEST_F(Tvl1Stages, WarpWithFirstPrimalStepMatchesReference) {
 
 // The packed sample image of a pyramid level: the image itself, bit-exact, and its central-difference
 // gradient (a difference of two floats halved: within float rounding of the double reference), at
-// awkward sizes (1-wide axes have a zero gradient along them).
+// awkward sizes (1-wide axes have a zero gradient along them), and at widths that are multiples of 4
+// (four pixels per invocation; 4x1 one texel per row, 160x120 and 640x480 in two of the shapes).
 TEST_F(Tvl1Stages, PackedGradientMatchesReference) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{4, 1}, {4, 5}, {8, 2}, {20, 15}, {160, 120}, {640, 480}});
+  for (auto [w, h] : sizes) {
     SCOPED_TRACE(testing::Message() << w << "x" << h);
     const ImageF img = test::smooth_random_image(w, h, uint32_t(7 * w + h));
     ImageF gx, gy;

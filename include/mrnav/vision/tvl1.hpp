@@ -113,7 +113,8 @@ class TvL1Ops {
   // blur_1d.comp, as ImageOps::blur_1d, with TV-L1's workgroups and the normalisation.
   void blur(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& dst,
             int width, int height, const gpu::Buffer* range = nullptr, bool decimate = false) const;
-  // sampled = (I, Ix, Iy, 0) per pixel of a pyramid level (central differences, as vision::ref::gradient).
+  // sampled = (I, Ix, Iy, 0) per pixel of a pyramid level (central differences, as vision::ref::gradient);
+  // four pixels per invocation at widths that are multiples of 4.
   void gradient(gpu::CommandList& cmd, const gpu::Buffer& image, const gpu::Buffer& sampled, int width,
                 int height) const;
   // i1 packed as gradient() writes it.
@@ -171,7 +172,8 @@ class TvL1Ops {
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
-  gpu::Kernel primal_quad_[kQuadShapes][2], dual_quad_[kQuadShapes], dual_primal_quad_[kQuadShapes];
+  gpu::Kernel primal_quad_[kQuadShapes][2], dual_quad_[kQuadShapes], dual_primal_quad_[kQuadShapes],
+      gradient_quad_[kQuadShapes];
   gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
       median_quad_, dual_median_, dual_median_quad_, upsample_u_, unpack_, unpack_quad_;
   gpu::Kernel upsample_state_[2];  // [one pixel, 2x2 block at 1/2]
