@@ -138,7 +138,9 @@ TEST(ProfileCli, RealSequenceFromADirectoryWithoutAGoal) {
     EXPECT_GE(d["max_ms"].get<double>(), 0.0) << d.dump();
     traced += d["mean_ms"].get<double>();
   }
-  for (const char* want : {"convert_u8", "resample", "flf_label"}) EXPECT_TRUE(kernels.count(want)) << want << " in " << j["dispatches"].dump();
+  // The frame conversion is convert_u8 or, at widths that are multiples of 4, convert_u8_quad.
+  EXPECT_TRUE(kernels.count("convert_u8") + kernels.count("convert_u8_quad") == 1) << j["dispatches"].dump();
+  for (const char* want : {"resample", "flf_label"}) EXPECT_TRUE(kernels.count(want)) << want << " in " << j["dispatches"].dump();
   EXPECT_GT(traced, 0.0);
   EXPECT_LE(traced, gpu * 1.0001 + 1e-5);
   for (const char* want : {"convert", "resize", "pyramid", "flf", "lines"}) EXPECT_TRUE(st.contains(want)) << want;
