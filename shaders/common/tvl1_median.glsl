@@ -1,6 +1,7 @@
 // Median selection networks for the median kernels (tvl1_median*.comp, tvl1_dual_median*.comp): the
-// compare-exchanges of Batcher's odd-even merge sort for 16 (32) inputs with the 7 (7) missing inputs taken as +infinity, pruned backwards to those the
-// middle output depends on; checked against sorting on random inputs. On the variables v[0..n-1]:
+// compare-exchanges of Batcher's odd-even merge sort for 16 (32) inputs with the 7 (7) missing inputs
+// taken as +infinity, pruned backwards to those the middle output depends on; checked against sorting
+// on random inputs. On the variables v[0..n-1]:
 //   CX(a, b): v[a], v[b] = min, max;   MN(a, b): v[a] = min only;   MX(a, b): v[b] = max only.
 // Every index is a constant, so the window stays in registers (no scratch memory, no dynamic indexing).
 #ifndef MRNAV_TVL1_MEDIAN_GLSL
