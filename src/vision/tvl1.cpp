@@ -97,9 +97,9 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   unpack_quad_ = kernel(ctx, ShaderId::tvl1_unpack_quad, 3, sizeof(Tvl1CountPush), kLocal1d);
   solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
   for (int axis = 0; axis < 2; ++axis)
-    for (int mode = 0; mode < 3; ++mode)
-      blur_[axis][mode] =
-          kernel(ctx, ShaderId::blur_1d, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, mode == 1, mode == 2});
+    for (int affine = 0; affine < 2; ++affine)
+      blur_[axis][affine] =
+          kernel(ctx, ShaderId::blur_1d, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, affine == 1, false});
 }
 
 std::array<uint32_t, 3> TvL1Ops::local_size() { return kLocal2d; }
@@ -145,12 +145,11 @@ void TvL1Ops::joint_range(CommandList& cmd, const Buffer& a, const Buffer& b, in
 }
 
 void TvL1Ops::blur(CommandList& cmd, int axis, const GaussianTaps& taps, const Buffer& src, const Buffer& dst,
-                   int width, int height, const Buffer* range, bool decimate) const {
-  if (range && decimate) throw Error("TvL1Ops::blur: normalisation and decimation are not combined");
-  const gpu::Kernel& k = blur_[axis][range ? 1 : decimate ? 2 : 0];
+                   int width, int height, const Buffer* range) const {
+  const gpu::Kernel& k = blur_[axis][range ? 1 : 0];
   // Without the normalisation the range binding is unused; any buffer fills it.
   cmd.dispatch(k, {src, dst, taps.buffer(), range ? *range : taps.buffer()},
-               ImageOps::blur_groups(k, axis, width, height, decimate), BlurPush{width, height, taps.radius()});
+               ImageOps::blur_groups(k, axis, width, height, false), BlurPush{width, height, taps.radius()});
 }
 
 void TvL1Ops::gradient(CommandList& cmd, const Buffer& image, const Buffer& sampled, int width, int height) const {
@@ -341,24 +340,10 @@ void TvL1Flow::record_pyramid(CommandList& cmd, int slot, const Buffer& frame, b
   }
   for (int s = 1; s < levels(); ++s) {
     const LevelSize a = sizes_[size_t(s - 1)], b = sizes_[size_t(s)];
-    // level s-1 written (blur or resample), read by the zoom blur
+    // level s-1 written (blur or resample), read by the zoom step
     cmd.barrier(Hazard::ComputeToCompute);
-    if (params_.zoom == 0.5) {
-      // Bicubic sampling at (2x, 2y) returns samples: two decimating passes are the whole step.
-      tvl1_.blur(cmd, 0, zoom_taps_, p.image[size_t(s - 1)], tmp_a_, a.width, a.height, nullptr, true);
-      // tmp_a (b.width x a.height) written by the horizontal pass, read by the vertical pass
-      cmd.barrier(Hazard::ComputeToCompute);
-      tvl1_.blur(cmd, 1, zoom_taps_, tmp_a_, p.image[size_t(s)], b.width, a.height, nullptr, true);
-      continue;
-    }
-    tvl1_.blur(cmd, 0, zoom_taps_, p.image[size_t(s - 1)], tmp_a_, a.width, a.height);
-    // tmp_a written by the horizontal pass, read by the vertical pass
-    cmd.barrier(Hazard::ComputeToCompute);
-    tvl1_.blur(cmd, 1, zoom_taps_, tmp_a_, tmp_b_, a.width, a.height);
-    // tmp_b written by the vertical pass, read by the resampling
-    cmd.barrier(Hazard::ComputeToCompute);
-    const float step = static_cast<float>(1.0 / params_.zoom);
-    ops_.resample(cmd, Interp::Bicubic, tmp_b_, a.width, a.height, p.image[size_t(s)], b.width, b.height, step, step);
+    ops_.zoom_out(cmd, zoom_taps_, p.image[size_t(s - 1)], tmp_a_, tmp_b_, p.image[size_t(s)], a.width, a.height,
+                  b.width, b.height, params_.zoom);
   }
   if (!gradients) return;
   // every level written, read by the gradients

@@ -81,7 +81,9 @@ TEST_F(ImageOps, GaussianMatchesReference) {
 // the register window) and a wider kernel (radius 10, the general path), odd and tiny sizes. Tolerance:
 // float accumulation, as GaussianMatchesReference.
 TEST_F(ImageOps, ZoomHalfMatchesTheReferenceZoomOut) {
-  for (auto [w, h] : test::kAwkwardSizes) {
+  auto sizes = test::kAwkwardSizes;
+  sizes.insert(sizes.end(), {{6, 4}, {4, 11}});  // a side of at most 5: blur_1d.comp's general path
+  for (auto [w, h] : sizes) {
     for (double sigma : {ref::zoom_sigma(0.5), 2.5}) {
       SCOPED_TRACE(testing::Message() << w << "x" << h << " sigma " << sigma);
       const ImageF img = test::random_image(w, h, uint32_t(3 * w + h));

@@ -155,27 +155,6 @@ TEST_F(Tvl1Stages, BlurMatchesReference) {
   }
 }
 
-// The zoom-by-1/2 pyramid step as two decimating passes against ref::zoom_out (Gaussian of sigma
-// 0.6 sqrt(3), then bicubic sampling at 2x, 2y), odd and even sizes: the blur tolerance.
-TEST_F(Tvl1Stages, DecimatingBlurIsTheHalvingZoomStep) {
-  auto sizes = test::kAwkwardSizes;
-  sizes.insert(sizes.end(), {{6, 4}, {4, 11}});  // a side of at most 5: the general path
-  for (auto [w, h] : sizes) {
-    SCOPED_TRACE(testing::Message() << w << "x" << h);
-    const ImageF a = test::smooth_random_image(w, h, uint32_t(5 * w + h));
-    GaussianTaps taps(ctx(), ref::zoom_sigma(0.5));
-    const int ow = ref::zoom_size(w, 0.5), oh = ref::zoom_size(h, 0.5);
-    Buffer src = to_gpu(a), tmp(ctx(), size_t(ow) * size_t(h) * 4), dst(ctx(), size_t(ow) * size_t(oh) * 4);
-    ctx().submit_and_wait([&](gpu::CommandList& cmd) {
-      ops().blur(cmd, 0, taps, src, tmp, w, h, nullptr, true);
-      // tmp written by the horizontal pass, read by the vertical pass
-      cmd.barrier(gpu::Hazard::ComputeToCompute);
-      ops().blur(cmd, 1, taps, tmp, dst, ow, h, nullptr, true);
-    });
-    EXPECT_TRUE(test::images_near(image_from_gpu(dst, ow, oh), ref::zoom_out(a, 0.5), {2e-4, 1e-5}));
-  }
-}
-
 TEST_F(Tvl1Stages, JointRangeOfFlatImagesIsIdentity) {
   const ImageF a(9, 5, 42.0f);
   Buffer ba = to_gpu(a), partials(ctx(), 2 * TvL1Ops::kRangeGroups * 4), range(ctx(), 8);

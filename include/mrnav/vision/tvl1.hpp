@@ -107,12 +107,11 @@ class TvL1Ops {
   // range_partials (2 * kRangeGroups floats), then range = {lo, gain} for blur()'s normalisation.
   void joint_range(gpu::CommandList& cmd, const gpu::Buffer& a, const gpu::Buffer& b, int n,
                    const gpu::Buffer& range_partials, const gpu::Buffer& range) const;
-  // One pass of the pyramid's Gaussian (axis 0 = x, 1 = y) over a width x height source; with `range`,
-  // the joint normalisation too; with `decimate`, only every other sample along the axis (the output is
-  // then (n + 1) / 2 long on it: a zoom-by-1/2 step is an x pass and a y pass that decimate).
-  // blur_1d.comp, as ImageOps::blur_1d, with TV-L1's workgroups and the normalisation.
+  // One pass of the presmoothing Gaussian (axis 0 = x, 1 = y) over a width x height source; with `range`,
+  // the joint normalisation too. blur_1d.comp, as ImageOps::blur_1d, with the normalisation. (The
+  // pyramid's zoom steps are ImageOps::zoom_out.)
   void blur(gpu::CommandList& cmd, int axis, const GaussianTaps& taps, const gpu::Buffer& src, const gpu::Buffer& dst,
-            int width, int height, const gpu::Buffer* range = nullptr, bool decimate = false) const;
+            int width, int height, const gpu::Buffer* range = nullptr) const;
   // sampled = (I, Ix, Iy, 0) per pixel of a pyramid level (central differences, as vision::ref::gradient);
   // four pixels per invocation at widths that are multiples of 4.
   void gradient(gpu::CommandList& cmd, const gpu::Buffer& image, const gpu::Buffer& sampled, int width,
@@ -177,7 +176,7 @@ class TvL1Ops {
   gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
       median_quad_, dual_median_, dual_median_quad_, upsample_u_, unpack_, unpack_quad_;
   gpu::Kernel upsample_state_[2];  // [one pixel, 2x2 block at 1/2]
-  gpu::Kernel blur_[2][3];  // [axis][plain, affine, decimate]
+  gpu::Kernel blur_[2][2];  // [axis][plain, affine]
   gpu::Kernel solve_small_;
   int median_radius_;
 };
