@@ -417,12 +417,19 @@ void TvL1Flow::record_solve(CommandList& cmd, bool warm) {
       // u (and p) of this level written by the upsampling, read by the warp and the iterations
       cmd.barrier(Hazard::ComputeToCompute);
     }
-    for (int k = 0; k < params_.warps_at(s); ++k) record_warp(cmd, s, warp_index++);
+    for (int k = 0; k < params_.warps_at(s); ++k) record_warp(cmd, s, warp_index++, dual_read_after(s, k));
   }
   tvl1_.unpack(cmd, level_[0].u, out_u_, out_v_, width() * height());
 }
 
-void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
+// The p that warp k of level s leaves is read by the level's next warp, by the finer level's start
+// (warm_dual), or at the coarsest level by the next frame's warm start; otherwise (the finest level's
+// last warp in every preset) the warp's last dual step is dead and is not recorded.
+bool TvL1Flow::dual_read_after(int s, int k) const {
+  return k + 1 < params_.warps_at(s) || (s > 0 && params_.warm_dual) || (s == levels() - 1 && params_.warm_start);
+}
+
+void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index, bool keep_p) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const Pyramid& p0 = pyramid_[size_t(1 - current_)];
@@ -442,7 +449,7 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
     }
     // warp terms and u written, read by the next steps
     cmd.barrier(Hazard::ComputeToCompute);
-    record_fixed_steps(cmd, s);
+    record_fixed_steps(cmd, s, keep_p);
     return;
   }
   tvl1_.warp_terms(cmd, p0.image[size_t(s)], p1.sampled[size_t(s)], l.u, terms_, w, h);
@@ -465,7 +472,7 @@ void TvL1Flow::record_warp(CommandList& cmd, int s, int warp_index) {
     // u and p written by the solver, read by the median, the next warp or the upsampling
     cmd.barrier(Hazard::ComputeToCompute);
   } else {
-    record_iterations(cmd, s, warp_index);
+    record_iterations(cmd, s, warp_index, keep_p);
   }
   if (params_.median_radius > 0) {
     tvl1_.median(cmd, l.u, median_tmp_, w, h);
@@ -484,7 +491,7 @@ void TvL1Flow::record_copy_into_u(CommandList& cmd, const Buffer& src, int s) {
 
 // The stopping rule's schedule: up to n steps of (primal, dual), gated by indirect dispatches that the
 // gate kernel arms every check_every steps.
-void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
+void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index, bool keep_p) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const int n = params_.iterations_at(s), k = params_.check_every;
@@ -501,11 +508,14 @@ void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
   for (int it = 1; it <= n; ++it) {
     const bool check = it % k == 0;
     tvl1_.primal(cmd, l.u, l.p, terms_, partials_, w, h, params_.lambda, params_.theta, check, &indirect);
-    // u written by the primal step, read by the dual step
+    // u (and partial sums) written by the primal step, read by the dual step (after the last step of a
+    // warp without a dual: by the gate, the median and what follows the warp)
     cmd.barrier(Hazard::ComputeToCompute);
-    tvl1_.dual(cmd, l.u, l.p, w, h, params_.tau, params_.theta, &indirect);
-    // p written by the dual step (and partial sums by the primal), read by the next step or the gate
-    cmd.barrier(Hazard::ComputeToCompute);
+    if (it < n || keep_p) {
+      tvl1_.dual(cmd, l.u, l.p, w, h, params_.tau, params_.theta, &indirect);
+      // p written by the dual step, read by the next step
+      cmd.barrier(Hazard::ComputeToCompute);
+    }
     if (check || it == n) {
       gate.mode = check ? 1 : 2;
       gate.steps = uint32_t(it - last_gate);
@@ -518,11 +528,11 @@ void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index) {
 }
 
 // A fixed schedule of n steps after warp_primal() ran the first primal step: n - 1 (dual, primal) pairs,
-// then the last dual (with the median, when there is one). On levels of at most kFusedLevelPixels the
+// then the last dual (when keep_p) and the median (when there is one). On levels of at most kFusedLevelPixels the
 // pairs are fused steps ping-ponging between the level's (u, p) and the swap buffers, and the last step
 // brings the state back into the level's buffers when it ended in the swap ones: n + 1 dispatches in
 // all (warp included) instead of 2n + 2.
-void TvL1Flow::record_fixed_steps(CommandList& cmd, int s) {
+void TvL1Flow::record_fixed_steps(CommandList& cmd, int s, bool keep_p) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;
   const int pairs = params_.iterations_at(s) - 1;
@@ -546,11 +556,16 @@ void TvL1Flow::record_fixed_steps(CommandList& cmd, int s) {
   const bool swapped = fused % 2 == 1;  // (u, p) are in the swap buffers
   const Buffer& u = swapped ? swap_u_ : l.u;
   const Buffer& p = swapped ? swap_p_ : l.p;
-  // The last dual writes the level's p; the median, the level's u when u is not there (else a scratch
-  // buffer, copied back); without a median, u is copied back when it is not there.
+  // The last dual (when keep_p) writes the level's p; the median, the level's u when u is not there
+  // (else a scratch buffer, copied back); without a median, u is copied back when it is not there.
   const bool copy_back = params_.median_radius > 0 ? !swapped : swapped;
-  if (params_.median_radius > 0) tvl1_.dual_median(cmd, u, p, l.p, swapped ? l.u : median_tmp_, w, h, tau, theta);
-  else tvl1_.dual(cmd, u, p, w, h, tau, theta, nullptr, &l.p);
+  if (params_.median_radius > 0) {
+    const Buffer& u_med = swapped ? l.u : median_tmp_;
+    if (keep_p) tvl1_.dual_median(cmd, u, p, l.p, u_med, w, h, tau, theta);
+    else tvl1_.median(cmd, u, u_med, w, h);
+  } else if (keep_p) {
+    tvl1_.dual(cmd, u, p, w, h, tau, theta, nullptr, &l.p);
+  }
   if (copy_back) {
     record_copy_into_u(cmd, params_.median_radius > 0 ? median_tmp_ : swap_u_, s);
   } else {

@@ -235,9 +235,11 @@ class TvL1Flow {
   };
   void record_pyramid(gpu::CommandList& cmd, int slot, const gpu::Buffer& frame, bool normalized, bool gradients);
   void record_solve(gpu::CommandList& cmd, bool warm);
-  void record_warp(gpu::CommandList& cmd, int level, int warp_index);
-  void record_iterations(gpu::CommandList& cmd, int level, int warp_index);
-  void record_fixed_steps(gpu::CommandList& cmd, int level);
+  // keep_p: the warp's last dual step is recorded (dual_read_after).
+  bool dual_read_after(int level, int warp) const;
+  void record_warp(gpu::CommandList& cmd, int level, int warp_index, bool keep_p);
+  void record_iterations(gpu::CommandList& cmd, int level, int warp_index, bool keep_p);
+  void record_fixed_steps(gpu::CommandList& cmd, int level, bool keep_p);
   // The level's u from src (barriers before and after): the end of a warp whose u ended elsewhere.
   void record_copy_into_u(gpu::CommandList& cmd, const gpu::Buffer& src, int level);
 
