@@ -5,6 +5,7 @@
 
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <fstream>
 #include <sstream>
 
@@ -155,3 +156,35 @@ TEST_F(FlowCli, BadInputIsOneLineAndExitTwo) {
 }
 
 }  // namespace
+
+// `mrnav bench flow` at its smallest (one round, ten frames per rate, OpenCV's slow TV-L1 left out): every
+// shared pair and every video row is there, with the errors of the methods it ran (the same bounds as
+// the EPE tests: the quality preset within 5% of IPOL's reference, the video preset within 30% of the
+// quality preset at its size). Times are printed, never asserted.
+TEST_F(FlowCli, BenchFlowReportsEveryPairAndVideoRow) {
+  const auto data = test::data_dir();
+  if (!data || !fs::exists(*data / "flow/sintel-alley_1/clean/frame_0004.png")) GTEST_SKIP() << "shared data not found";
+  const Result r = mrnav("bench flow --json --repeat 1 --frames 10 --skip-opencv-tvl1 --data " + data->string());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  const std::map<std::string, double> quality_bound{
+      {"Middlebury Grove3", 1.05 * 0.721}, {"Sintel alley_1 clean", 1.05 * 0.242}, {"Sintel alley_1 final", 1.05 * 0.274}};
+  ASSERT_EQ(j["pairs"].size(), 3u);
+  for (const auto& p : j["pairs"]) {
+    const std::string name = p["pair"];
+    ASSERT_TRUE(quality_bound.contains(name)) << name;
+    EXPECT_LE(p["mrnav_quality"]["epe"].get<double>(), quality_bound.at(name)) << name;
+    EXPECT_LT(p["mrnav_fast"]["epe"].get<double>(), 0.80) << name;
+    EXPECT_LT(p["opencv_dis_medium"]["epe"].get<double>(), 1.0) << name;
+    EXPECT_GT(p["mrnav_quality"]["ms"].get<double>(), 0.0) << name;
+    EXPECT_GT(p["mrnav_quality"]["iterations"].get<int>(), 0) << name;
+    EXPECT_TRUE(p["opencv_tvl1"]["ms"].is_null()) << name;  // left out
+  }
+  ASSERT_EQ(j["video"].size(), 4u);
+  for (const auto& v : j["video"]) {
+    EXPECT_GT(v["fps"].get<double>(), 0.0);
+    EXPECT_GT(v["dispatches"].get<int>(), 0);
+    EXPECT_LE(v["epe_ratio"].get<double>(), 1.3) << v.dump();
+    EXPECT_NEAR(v["epe_ratio"].get<double>(), v["epe_video"].get<double>() / v["epe_quality"].get<double>(), 1e-9);
+  }
+}

@@ -1,12 +1,13 @@
 // mrnav bench flow: TV-L1 on the GPU against OpenCV's DualTVL1 (defaults) and DIS (medium preset) on every
-// shared pair with ground truth, all in this one process, one method after the other; then the video
-// preset's frame rate on the Sintel frames resized to 320x240 and 160x120, with its end-point error next
-// to the quality preset's at the same size.
+// shared pair with ground truth, all in this one process, in rounds of one run of each method; then the
+// video preset's frame rate on the Sintel frames resized to 320x240 and 160x120, with its end-point error
+// next to the quality preset's at the same size.
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <optional>
 #include <thread>
 
@@ -60,31 +61,41 @@ std::vector<Pair> pairs(const fs::path& data) {
   return all;
 }
 
-struct Measure {
-  double epe = 0.0;
-  double ms = 0.0;  // median of the timed runs
-  int iterations = 0;
+// One method on one pair: how to run it, and its timed runs.
+struct Method {
+  std::function<FlowField()> run;
+  std::vector<double> ms;  // per round
+  FlowField flow;          // of the last run
+  double median_ms() const { return stats::median(ms); }
 };
 
-template <class Run>
-Measure measure(int repeat, const FlowField& truth, Run&& run) {
-  std::vector<double> times;
-  FlowField flow;
-  run(flow);  // warm-up: first-touch of buffers and caches, lazy initialisation
-  for (int r = 0; r < repeat; ++r) {
-    const int64_t t0 = monotonic_ns();
-    run(flow);
-    times.push_back(ns_to_ms(monotonic_ns() - t0));
-  }
-  return {vision::ref::end_point_error(flow, truth).mean, stats::median(times), 0};
+// Each method once as a warm-up (first touch of buffers and caches, lazy initialisation), then `repeat`
+// rounds of one timed run of each, in turn. The runs of one round are seconds apart, so their ratios
+// share the machine's speed of the moment: on a shared 2-core machine it swings 2 to 4x within minutes,
+// which skews ratios of methods timed one after the other (OpenCV's TV-L1 takes seconds a run).
+void run_rounds(const std::vector<Method*>& methods, int repeat) {
+  for (Method* m : methods) m->flow = m->run();
+  for (int r = 0; r < repeat; ++r)
+    for (Method* m : methods) {
+      const int64_t t0 = monotonic_ns();
+      m->flow = m->run();
+      m->ms.push_back(ns_to_ms(monotonic_ns() - t0));
+    }
 }
 
-Measure run_mrnav(gpu::Context& ctx, const TvL1Params& params, const ImageU8& a, const ImageU8& b,
-                  const FlowField& truth, int repeat) {
-  vision::TvL1Pair pair(ctx, a.width(), a.height(), params);
-  Measure m = measure(repeat, truth, [&](FlowField& out) { out = pair.run(a, b).flow; });
-  for (int n : pair.flow().iterations()) m.iterations += n;
-  return m;
+// The median over rounds of a's time over b's.
+double median_ratio(const Method& a, const Method& b) {
+  std::vector<double> r;
+  for (size_t i = 0; i < a.ms.size() && i < b.ms.size(); ++i) r.push_back(a.ms[i] / b.ms[i]);
+  return r.empty() ? std::nan("") : stats::median(r);
+}
+
+double epe_of(const Method& m, const FlowField& truth) { return vision::ref::end_point_error(m.flow, truth).mean; }
+
+int total_iterations(const vision::TvL1Pair& pair) {
+  int n = 0;
+  for (int k : pair.flow().iterations()) n += k;
+  return n;
 }
 
 // Resized sequence for the video rows: grey frames and the ground truth of frames 2 -> 3 scaled to size.
@@ -203,7 +214,9 @@ int run(const Options& o) {
     fmt::print("mrnav bench flow on {} ({} CPUs, load average {:.2f} at the start)\n", ctx.device_name(),
                std::thread::hardware_concurrency(), load);
   if (!o.json && o.part != "video") {
-    fmt::print("{} timed runs per method after a warm-up; median end-point error / ms per pair:\n", o.repeat);
+    fmt::print("{} rounds of one timed run per method after a warm-up; end-point error / median ms per pair;\n"
+               "ratios: median over the rounds of the times within a round:\n",
+               o.repeat);
     fmt::print("| pair | mrnav quality | mrnav fast | OpenCV TV-L1 default | OpenCV DIS medium "
                "| OpenCV TV-L1 / mrnav quality | OpenCV TV-L1 / mrnav fast |\n");
     fmt::print("| --- | --- | --- | --- | --- | --- | --- |\n");
@@ -212,33 +225,33 @@ int run(const Options& o) {
     if (o.part == "video") break;
     const ImageU8 a = io::read_gray(p.image0), b = io::read_gray(p.image1);
     const FlowField truth = io::read_flo(p.truth);
-    spdlog::info("{}: mrnav quality", p.name);
-    const Measure mq = run_mrnav(ctx, quality, a, b, truth, o.repeat);
-    spdlog::info("{}: mrnav fast", p.name);
-    const Measure mf = run_mrnav(ctx, fast, a, b, truth, o.repeat);
-    Measure tv{};
-    if (!o.skip_opencv_tvl1) {
-      spdlog::info("{}: OpenCV DualTVL1", p.name);
-      vision::OpenCvFlow tvl1("tvl1");
-      tv = measure(o.repeat, truth, [&](FlowField& out) { out = tvl1.calc(a, b); });
-    }
-    spdlog::info("{}: OpenCV DIS", p.name);
-    vision::OpenCvFlow dis("dis-medium");
-    const Measure di = measure(o.repeat, truth, [&](FlowField& out) { out = dis.calc(a, b); });
-    const double rq = tv.ms / mq.ms, rf = tv.ms / mf.ms;
-    j["pairs"].push_back({{"pair", p.name},
-                          {"width", a.width()},
-                          {"height", a.height()},
-                          {"mrnav_quality", {{"epe", mq.epe}, {"ms", mq.ms}, {"iterations", mq.iterations}}},
-                          {"mrnav_fast", {{"epe", mf.epe}, {"ms", mf.ms}, {"iterations", mf.iterations}}},
-                          {"opencv_tvl1", {{"epe", tv.epe}, {"ms", tv.ms}}},
-                          {"opencv_dis_medium", {{"epe", di.epe}, {"ms", di.ms}}},
-                          {"ratio_opencv_tvl1_to_quality", rq},
-                          {"ratio_opencv_tvl1_to_fast", rf}});
+    spdlog::info("{}: mrnav quality, mrnav fast, {}OpenCV DIS, {} rounds", p.name,
+                 o.skip_opencv_tvl1 ? "" : "OpenCV DualTVL1, ", o.repeat);
+    vision::TvL1Pair pq(ctx, a.width(), a.height(), quality), pf(ctx, a.width(), a.height(), fast);
+    vision::OpenCvFlow tvl1("tvl1"), dis("dis-medium");
+    Method mq{[&] { return pq.run(a, b).flow; }}, mf{[&] { return pf.run(a, b).flow; }},
+        tv{[&] { return tvl1.calc(a, b); }}, di{[&] { return dis.calc(a, b); }};
+    std::vector<Method*> methods{&mq, &mf, &di};
+    if (!o.skip_opencv_tvl1) methods.push_back(&tv);
+    run_rounds(methods, o.repeat);
+    const double tv_epe = o.skip_opencv_tvl1 ? std::nan("") : epe_of(tv, truth);
+    const double tv_ms = o.skip_opencv_tvl1 ? std::nan("") : tv.median_ms();
+    const double rq = median_ratio(tv, mq), rf = median_ratio(tv, mf);
+    j["pairs"].push_back(
+        {{"pair", p.name},
+         {"width", a.width()},
+         {"height", a.height()},
+         {"mrnav_quality", {{"epe", epe_of(mq, truth)}, {"ms", mq.median_ms()}, {"iterations", total_iterations(pq)}}},
+         {"mrnav_fast", {{"epe", epe_of(mf, truth)}, {"ms", mf.median_ms()}, {"iterations", total_iterations(pf)}}},
+         {"opencv_tvl1", {{"epe", tv_epe}, {"ms", tv_ms}}},
+         {"opencv_dis_medium", {{"epe", epe_of(di, truth)}, {"ms", di.median_ms()}}},
+         {"ratio_opencv_tvl1_to_quality", rq},
+         {"ratio_opencv_tvl1_to_fast", rf}});
     if (!o.json)
       fmt::print("| {} {}x{} | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms "
                  "| {:.3f} px / {:.0f} ms | {:.1f}x | {:.1f}x |\n",
-                 p.name, a.width(), a.height(), mq.epe, mq.ms, mf.epe, mf.ms, tv.epe, tv.ms, di.epe, di.ms, rq, rf);
+                 p.name, a.width(), a.height(), epe_of(mq, truth), mq.median_ms(), epe_of(mf, truth),
+                 mf.median_ms(), tv_epe, tv_ms, epe_of(di, truth), di.median_ms(), rq, rf);
   }
 
   if (!o.json && o.part != "pairs") {
@@ -255,7 +268,8 @@ int run(const Options& o) {
       const Sequence seq = resized_sequence(data, pass, w, h);
       spdlog::info("video {}x{} {}", w, h, pass);
       VideoRow row = run_video(ctx, seq, o.frames, o.repeat);
-      row.epe_quality = run_mrnav(ctx, quality, seq.frames[1], seq.frames[2], seq.truth, 1).epe;
+      vision::TvL1Pair pair(ctx, w, h, quality);
+      row.epe_quality = vision::ref::end_point_error(pair.run(seq.frames[1], seq.frames[2]).flow, seq.truth).mean;
       j["video"].push_back({{"width", w}, {"height", h}, {"pass", pass}, {"fps", row.fps},
                             {"latency_ms", row.latency_ms}, {"dispatches", row.dispatches},
                             {"epe_video", row.epe_video},
