@@ -528,10 +528,10 @@ void TvL1Flow::record_iterations(CommandList& cmd, int s, int warp_index, bool k
 }
 
 // A fixed schedule of n steps after warp_primal() ran the first primal step: n - 1 (dual, primal) pairs,
-// then the last dual (when keep_p) and the median (when there is one). On levels of at most kFusedLevelPixels the
-// pairs are fused steps ping-ponging between the level's (u, p) and the swap buffers, and the last step
-// brings the state back into the level's buffers when it ended in the swap ones: n + 1 dispatches in
-// all (warp included) instead of 2n + 2.
+// then the last dual (when keep_p) and the median (when there is one). On levels of at most
+// kFusedLevelPixels the pairs are fused steps ping-ponging between the level's (u, p) and the swap
+// buffers, and the last step brings the state back into the level's buffers when it ended in the swap
+// ones: n + 1 dispatches in all (warp included) instead of 2n + 2.
 void TvL1Flow::record_fixed_steps(CommandList& cmd, int s, bool keep_p) {
   Level& l = level_[size_t(s)];
   const int w = sizes_[size_t(s)].width, h = sizes_[size_t(s)].height;

@@ -167,8 +167,9 @@ TEST_F(FlowCli, BenchFlowReportsEveryPairAndVideoRow) {
   const Result r = mrnav("bench flow --json --repeat 1 --frames 10 --skip-opencv-tvl1 --data " + data->string());
   ASSERT_EQ(r.status, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
-  const std::map<std::string, double> quality_bound{
-      {"Middlebury Grove3", 1.05 * 0.721}, {"Sintel alley_1 clean", 1.05 * 0.242}, {"Sintel alley_1 final", 1.05 * 0.274}};
+  const std::map<std::string, double> quality_bound{{"Middlebury Grove3", 1.05 * 0.721},
+                                                    {"Sintel alley_1 clean", 1.05 * 0.242},
+                                                    {"Sintel alley_1 final", 1.05 * 0.274}};
   ASSERT_EQ(j["pairs"].size(), 3u);
   for (const auto& p : j["pairs"]) {
     const std::string name = p["pair"];
