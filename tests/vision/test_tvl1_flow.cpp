@@ -157,6 +157,32 @@ TEST_F(Tvl1Flow, WholeFlowMatchesReference) {
   }
 }
 
+// Schedules no preset uses, where more warps end without a dual step (TvL1Flow records a warp's last
+// dual only when its p is read again): without the dual carried up the pyramid, every level's last warp;
+// without the median, the warp's end takes the other path (a copy back when the fused steps ended in the
+// swap buffers: the fast schedule's 20-step levels; none after its 15-step finest level). Fixed schedule
+// and stopping rule, against the reference.
+TEST_F(Tvl1Flow, SchedulesWithoutCarriedDualOrMedianMatchReference) {
+  const ImageF a = test::smooth_random_image(96, 72, 9, 2.0);
+  const ImageF b = ref::warp(a, ImageF(96, 72, -1.7f), ImageF(96, 72, 0.8f), Interp::Bicubic);
+  ImageOps ops(ctx());
+  Buffer ba = to_gpu(a), bb = to_gpu(b);
+  for (const std::string preset : {"quality", "fast"}) {
+    for (const int median : {0, 1}) {
+      SCOPED_TRACE(testing::Message() << preset << " median " << median);
+      TvL1Params params = TvL1Params::preset(preset);
+      params.warm_dual = false;
+      params.median_radius = median;
+      params.warps = {2, 2};
+      TvL1Flow flow(ctx(), ops, a.width(), a.height(), params);
+      ctx().submit_and_wait([&](gpu::CommandList& cmd) { flow.record_pair(cmd, ba, bb); });
+      const FlowDiff d = diff(download_flow(flow), ref::tvl1_flow(a, b, params).flow);
+      EXPECT_LT(d.mean, 1e-3) << "p99 " << d.p99 << " max " << d.max;
+      EXPECT_LT(d.p99, 1e-2) << "mean " << d.mean << " max " << d.max;
+    }
+  }
+}
+
 // A fixed schedule takes three paths: on levels above TvL1Ops::kWarpPrimalLevelPixels of even width the
 // warp then a plain primal step, else the warp with the first primal step in one dispatch; then plain
 // primal and dual dispatches on levels above TvL1Ops::kFusedLevelPixels, fused dual-then-primal steps at
