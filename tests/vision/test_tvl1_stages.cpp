@@ -2,8 +2,10 @@
 // vision::ref (double), at awkward sizes and on a real Middlebury frame.
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <map>
 #include <set>
+#include <string>
 #include <tuple>
 
 #include <gtest/gtest.h>
@@ -535,6 +537,18 @@ TEST_F(Tvl1Stages, UnpackIsExact) {
     EXPECT_TRUE(test::images_near(image_from_gpu(u, w, h), a, {0, 0}));
     EXPECT_TRUE(test::images_near(image_from_gpu(v, w, h), b, {0, 0}));
   }
+}
+
+// The stopping rule's partial sums are per subgroup (tvl1_primal.comp). The ctest entries
+// tvl1.subgroup_4 and tvl1.subgroup_16 rerun these tests and test_tvl1_flow's on lavapipe with 128- and
+// 512-bit vectors, whose subgroups are 4 and 16 wide (8 by default; desktop GPUs have 32 or 64), and
+// name the size in MRNAV_EXPECT_SUBGROUP_SIZE: this test fails if the device did not take it.
+TEST_F(Tvl1Stages, DeviceHasTheExpectedSubgroupSize) {
+  const char* want = std::getenv("MRNAV_EXPECT_SUBGROUP_SIZE");
+  if (!want || !*want) GTEST_SKIP() << "MRNAV_EXPECT_SUBGROUP_SIZE is not set";
+  const auto chain =
+      ctx().physical_device().getProperties2<vk::PhysicalDeviceProperties2, vk::PhysicalDeviceSubgroupProperties>();
+  EXPECT_EQ(chain.get<vk::PhysicalDeviceSubgroupProperties>().subgroupSize, std::stoul(want)) << ctx().device_name();
 }
 
 // The gate: arm, then checks that stop (zero the arguments) exactly when the sum of the partial sums is
