@@ -223,7 +223,9 @@ Context::Context(const ContextOptions& options) {
 
   // Unified memory: a device-local type that is also host-visible and coherent, on a device where it is
   // the normal case (CPU or integrated). On discrete GPUs device buffers stay in plain VRAM.
-  if (device_type_ == "cpu" || device_type_ == "integrated") {
+  // MRNAV_UNIFIED_MEMORY=0 takes the discrete path anywhere (unmapped device buffers, staging copies):
+  // the tests run it on lavapipe (tests/gpu/CMakeLists.txt).
+  if ((device_type_ == "cpu" || device_type_ == "integrated") && env_flag("MRNAV_UNIFIED_MEMORY", true)) {
     const auto want = vk::MemoryPropertyFlagBits::eDeviceLocal | vk::MemoryPropertyFlagBits::eHostVisible |
                       vk::MemoryPropertyFlagBits::eHostCoherent;
     for (uint32_t i = 0; i < memory_.memoryTypeCount; ++i)

@@ -2,6 +2,7 @@
 // frame slots with timestamps, the descriptor-set fallback.
 #include <cstdlib>
 #include <numeric>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -53,6 +54,24 @@ TEST_F(Core, BufferUploadDownloadRoundTrip) {
     gpu::download(ctx(), b, std::span<uint32_t>(out));
     EXPECT_EQ(out, in);
   }
+}
+
+// Device buffers are mapped on unified memory (lavapipe, integrated GPUs) and stay unmapped VRAM, written
+// through staging copies, on a discrete GPU; MRNAV_UNIFIED_MEMORY=0 takes the discrete path anywhere.
+// The ctest entries gpu.discrete_path.* rerun the GPU tests that way and name it in
+// MRNAV_EXPECT_DISCRETE_PATH=1: this test fails if the override did not take.
+TEST_F(Core, DeviceBuffersMappedOnlyOnUnifiedMemory) {
+  const char* off = std::getenv("MRNAV_UNIFIED_MEMORY");
+  const bool overridden = off && std::string(off) == "0";
+  const char* expect = std::getenv("MRNAV_EXPECT_DISCRETE_PATH");
+  if (expect && std::string(expect) == "1") EXPECT_TRUE(overridden) << "MRNAV_UNIFIED_MEMORY is not 0";
+  const bool unified_device = ctx().device_type() == "cpu" || ctx().device_type() == "integrated";
+  if (overridden || !unified_device) EXPECT_FALSE(ctx().unified_memory()) << ctx().device_name();
+  if (ctx().is_cpu() && !overridden) EXPECT_TRUE(ctx().unified_memory()) << ctx().device_name();
+  const Buffer b(ctx(), 64, gpu::MemoryUse::Device);
+  EXPECT_EQ(b.mapped() != nullptr, ctx().unified_memory());
+  EXPECT_NE(Buffer(ctx(), 64, gpu::MemoryUse::Upload).mapped(), nullptr);
+  EXPECT_NE(Buffer(ctx(), 64, gpu::MemoryUse::Readback).mapped(), nullptr);
 }
 
 TEST_F(Core, CopyFillAndImageRoundTrip) {

@@ -92,7 +92,8 @@ class Context {
   uint32_t memory_type(uint32_t type_bits, vk::MemoryPropertyFlags want,
                        vk::MemoryPropertyFlags prefer = {}) const;
   // True when device-local memory is also host-visible and coherent (lavapipe, integrated GPUs, ReBAR):
-  // device buffers are then mapped and written directly, no staging copy.
+  // device buffers are then mapped and written directly, no staging copy. $MRNAV_UNIFIED_MEMORY=0 turns
+  // it off (the discrete-GPU path, for testing it on lavapipe).
   bool unified_memory() const { return unified_memory_; }
 
   // Submits recorded command buffers; serialised across threads. Frame path: no throw.
