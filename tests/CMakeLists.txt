@@ -33,13 +33,15 @@ endforeach()
 
 # The discrete-GPU memory path on lavapipe: with MRNAV_UNIFIED_MEMORY=0 device buffers are unmapped and
 # every upload, download and hand-off goes through staging copies, as on a discrete GPU, where these
-# branches would otherwise run first. The GPU tests again that way (test_nav_closed_loop left out: 2
-# minutes); Core.DeviceBuffersMappedOnlyOnUnifiedMemory fails if the override did not take.
+# branches would otherwise run first; with MRNAV_POISON_BUFFERS=1 new mapped buffers start as 0xff bytes
+# (NaN), as a GPU's garbage, not lavapipe's usually zero pages. The GPU tests again that way
+# (test_nav_closed_loop left out: 2 minutes); Core.MemoryOverridesTakeEffect fails if either did not take.
 foreach(binary test_gpu test_image_ops test_tvl1_flow test_gpu_stage test_egomotion test_ego_depth test_ego_sequence
         test_ego_sim_sequence test_flf test_nav_flow_grid test_mrnavd test_profile_cli)
   add_test(NAME gpu.discrete_path.${binary} COMMAND ${binary})
   set_tests_properties(gpu.discrete_path.${binary} PROPERTIES
-                       ENVIRONMENT "MRNAV_UNIFIED_MEMORY=0;MRNAV_EXPECT_DISCRETE_PATH=1" LABELS "gpu;discrete_path")
+                       ENVIRONMENT "MRNAV_UNIFIED_MEMORY=0;MRNAV_POISON_BUFFERS=1;MRNAV_EXPECT_DISCRETE_PATH=1"
+                       LABELS "gpu;discrete_path")
 endforeach()
 # The daemon's tests measure real-time behaviour: alone, as their own entries are.
 set_tests_properties(gpu.discrete_path.test_mrnavd PROPERTIES RUN_SERIAL TRUE)

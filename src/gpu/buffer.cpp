@@ -1,5 +1,7 @@
 #include "mrnav/gpu/buffer.hpp"
 
+#include <cstring>
+
 #include <fmt/core.h>
 
 #include "mrnav/core/error.hpp"
@@ -40,6 +42,7 @@ Buffer::Buffer(const Context& ctx, vk::DeviceSize bytes, MemoryUse use) : bytes_
   memory_ = vk::raii::DeviceMemory(ctx.device(), {.allocationSize = req.size, .memoryTypeIndex = type});
   buffer_.bindMemory(*memory_, 0);
   if (map) mapped_ = memory_.mapMemory(0, VK_WHOLE_SIZE);
+  if (mapped_ && ctx.poison_buffers()) std::memset(mapped_, 0xff, bytes);
   for (size_t i = 0; i < kTexelFormatCount; ++i) {
     const TexelFormat& t = kTexelFormats[i];
     if (!ctx.has_storage_texel_format(t.format) || bytes < t.bytes || bytes / t.bytes > ctx.limits().maxTexelBufferElements)

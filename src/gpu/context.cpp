@@ -224,13 +224,17 @@ Context::Context(const ContextOptions& options) {
   // Unified memory: a device-local type that is also host-visible and coherent, on a device where it is
   // the normal case (CPU or integrated). On discrete GPUs device buffers stay in plain VRAM.
   // MRNAV_UNIFIED_MEMORY=0 takes the discrete path anywhere (unmapped device buffers, staging copies):
-  // the tests run it on lavapipe (tests/gpu/CMakeLists.txt).
+  // the tests run it on lavapipe (tests/CMakeLists.txt).
   if ((device_type_ == "cpu" || device_type_ == "integrated") && env_flag("MRNAV_UNIFIED_MEMORY", true)) {
     const auto want = vk::MemoryPropertyFlagBits::eDeviceLocal | vk::MemoryPropertyFlagBits::eHostVisible |
                       vk::MemoryPropertyFlagBits::eHostCoherent;
     for (uint32_t i = 0; i < memory_.memoryTypeCount; ++i)
       if ((memory_.memoryTypes[i].propertyFlags & want) == want) unified_memory_ = true;
   }
+  // MRNAV_POISON_BUFFERS=1: every new mapped buffer starts as 0xff bytes (a NaN in every float, the
+  // largest value in every uint), so a kernel or a hand-off that reads memory nothing wrote fails
+  // visibly. A discrete GPU hands out such garbage; lavapipe's fresh pages are zero, which hides it.
+  poison_buffers_ = env_flag("MRNAV_POISON_BUFFERS", false);
 
   if (!options.quiet) {
     spdlog::info("vulkan device: {} ({}, Vulkan {}.{}){}{}", device_name_, device_type_,

@@ -1,5 +1,6 @@
 // The Vulkan compute core: device choice, buffers and images, every registered shader as a pipeline,
 // frame slots with timestamps, the descriptor-set fallback.
+#include <cmath>
 #include <cstdlib>
 #include <numeric>
 #include <string>
@@ -58,20 +59,37 @@ TEST_F(Core, BufferUploadDownloadRoundTrip) {
 
 // Device buffers are mapped on unified memory (lavapipe, integrated GPUs) and stay unmapped VRAM, written
 // through staging copies, on a discrete GPU; MRNAV_UNIFIED_MEMORY=0 takes the discrete path anywhere.
-// The ctest entries gpu.discrete_path.* rerun the GPU tests that way and name it in
-// MRNAV_EXPECT_DISCRETE_PATH=1: this test fails if the override did not take.
-TEST_F(Core, DeviceBuffersMappedOnlyOnUnifiedMemory) {
-  const char* off = std::getenv("MRNAV_UNIFIED_MEMORY");
-  const bool overridden = off && std::string(off) == "0";
-  const char* expect = std::getenv("MRNAV_EXPECT_DISCRETE_PATH");
-  if (expect && std::string(expect) == "1") EXPECT_TRUE(overridden) << "MRNAV_UNIFIED_MEMORY is not 0";
+// MRNAV_POISON_BUFFERS=1 fills new mapped buffers with 0xff bytes, the garbage a GPU may hand out. The
+// ctest entries gpu.discrete_path.* rerun the GPU tests with both and say so in
+// MRNAV_EXPECT_DISCRETE_PATH=1: this test fails if an override did not take.
+TEST_F(Core, MemoryOverridesTakeEffect) {
+  const auto env_is = [](const char* name, const char* value) {
+    const char* v = std::getenv(name);
+    return v && std::string(v) == value;
+  };
+  const bool discrete = env_is("MRNAV_UNIFIED_MEMORY", "0"), poison = env_is("MRNAV_POISON_BUFFERS", "1");
+  if (env_is("MRNAV_EXPECT_DISCRETE_PATH", "1")) {
+    EXPECT_TRUE(discrete) << "MRNAV_UNIFIED_MEMORY is not 0";
+    EXPECT_TRUE(poison) << "MRNAV_POISON_BUFFERS is not 1";
+  }
   const bool unified_device = ctx().device_type() == "cpu" || ctx().device_type() == "integrated";
-  if (overridden || !unified_device) EXPECT_FALSE(ctx().unified_memory()) << ctx().device_name();
-  if (ctx().is_cpu() && !overridden) EXPECT_TRUE(ctx().unified_memory()) << ctx().device_name();
-  const Buffer b(ctx(), 64, gpu::MemoryUse::Device);
-  EXPECT_EQ(b.mapped() != nullptr, ctx().unified_memory());
-  EXPECT_NE(Buffer(ctx(), 64, gpu::MemoryUse::Upload).mapped(), nullptr);
-  EXPECT_NE(Buffer(ctx(), 64, gpu::MemoryUse::Readback).mapped(), nullptr);
+  if (discrete || !unified_device) {
+    EXPECT_FALSE(ctx().unified_memory()) << ctx().device_name();
+  }
+  if (ctx().is_cpu() && !discrete) {
+    EXPECT_TRUE(ctx().unified_memory()) << ctx().device_name();
+  }
+  EXPECT_EQ(ctx().poison_buffers(), poison);
+  const Buffer device(ctx(), 64, gpu::MemoryUse::Device);
+  EXPECT_EQ(device.mapped() != nullptr, ctx().unified_memory());
+  for (auto use : {gpu::MemoryUse::Upload, gpu::MemoryUse::Readback}) {
+    const Buffer b(ctx(), 64, use);
+    ASSERT_NE(b.mapped(), nullptr);
+    if (poison) {
+      for (uint8_t byte : b.view<const uint8_t>()) ASSERT_EQ(byte, 0xff);
+      EXPECT_TRUE(std::isnan(b.view<const float>()[0]));
+    }
+  }
 }
 
 TEST_F(Core, CopyFillAndImageRoundTrip) {

@@ -17,7 +17,8 @@ set_tests_properties(tvl1.descriptor_set_fallback PROPERTIES ENVIRONMENT "MRNAV_
 # The stopping rule sums per subgroup: the kernels and the whole flow at subgroup sizes other than
 # lavapipe's default 8 (desktop GPUs have 32 or 64). lavapipe's subgroup is its vector width in floats:
 # 128-bit vectors give 4, 512-bit ones 16 (on a CPU without AVX-512, LLVM splits them: slower, the same
-# values). Tvl1Stages.DeviceHasTheExpectedSubgroupSize fails if the driver ignored the width.
+# values). Tvl1Stages.DeviceHasTheExpectedSubgroupSize fails if the driver ignored the width. New mapped
+# buffers start as 0xff bytes (NaN; MRNAV_POISON_BUFFERS), as a GPU's unwritten memory may.
 foreach(size_bits 4:128 16:512)
   string(REPLACE ":" ";" pair ${size_bits})
   list(GET pair 0 size)
@@ -25,6 +26,6 @@ foreach(size_bits 4:128 16:512)
   add_test(NAME tvl1.subgroup_${size}.stages COMMAND test_tvl1_stages --gtest_filter=Tvl1Stages.*)
   add_test(NAME tvl1.subgroup_${size}.flow COMMAND test_tvl1_flow --gtest_filter=Tvl1Flow.*)
   set_tests_properties(tvl1.subgroup_${size}.stages tvl1.subgroup_${size}.flow PROPERTIES
-                       ENVIRONMENT "LP_NATIVE_VECTOR_WIDTH=${bits};MRNAV_EXPECT_SUBGROUP_SIZE=${size}"
+                       ENVIRONMENT "LP_NATIVE_VECTOR_WIDTH=${bits};MRNAV_EXPECT_SUBGROUP_SIZE=${size};MRNAV_POISON_BUFFERS=1"
                        LABELS "vision;tvl1;shader")
 endforeach()

@@ -95,6 +95,8 @@ class Context {
   // device buffers are then mapped and written directly, no staging copy. $MRNAV_UNIFIED_MEMORY=0 turns
   // it off (the discrete-GPU path, for testing it on lavapipe).
   bool unified_memory() const { return unified_memory_; }
+  // $MRNAV_POISON_BUFFERS=1: new mapped buffers are filled with 0xff bytes (for tests; see gpu::Buffer).
+  bool poison_buffers() const { return poison_buffers_; }
 
   // Submits recorded command buffers; serialised across threads. Frame path: no throw.
   Result<> submit(const vk::SubmitInfo& info, vk::Fence fence);
@@ -129,6 +131,7 @@ class Context {
   bool extended_formats_ = false;
   uint32_t texel_formats_ = 0;  // bit i: kTexelFormats[i] usable for storage texel buffers
   bool unified_memory_ = false;
+  bool poison_buffers_ = false;
   uint32_t timestamp_valid_bits_ = 0;
   double timestamp_period_ns_ = 1.0;
   std::atomic<bool> timing_{true};
