@@ -77,6 +77,15 @@ bool has_instance_extension(const vk::raii::Context& loader, const char* name) {
   return false;
 }
 
+bool layer_has_extension(const vk::raii::Context& loader, const char* layer, const char* name) {
+  for (const auto& e : loader.enumerateInstanceExtensionProperties(std::string(layer)))
+    if (std::strcmp(e.extensionName, name) == 0) return true;
+  return false;
+}
+
+// With validation, synchronization validation too (unless MRNAV_SYNC_VALIDATION=0): lavapipe runs one
+// command at a time, so a missing barrier computes the right values there and races on a GPU; the layer
+// reports it as a SYNC-HAZARD error on any device.
 vk::raii::Instance make_instance(const vk::raii::Context& loader, bool validation, bool debug_utils) {
   vk::ApplicationInfo app{.pApplicationName = "mrnav", .applicationVersion = 1, .pEngineName = "mrnav",
                           .engineVersion = 1, .apiVersion = VK_API_VERSION_1_2};
@@ -84,7 +93,13 @@ vk::raii::Instance make_instance(const vk::raii::Context& loader, bool validatio
   std::vector<const char*> extensions;
   if (validation) layers.push_back(kValidationLayer);
   if (debug_utils) extensions.push_back(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
-  vk::InstanceCreateInfo info{.pApplicationInfo = &app,
+  const vk::ValidationFeatureEnableEXT sync = vk::ValidationFeatureEnableEXT::eSynchronizationValidation;
+  const vk::ValidationFeaturesEXT features{.enabledValidationFeatureCount = 1, .pEnabledValidationFeatures = &sync};
+  const bool sync_validation = validation && env_flag("MRNAV_SYNC_VALIDATION", true) &&
+                               layer_has_extension(loader, kValidationLayer, VK_EXT_VALIDATION_FEATURES_EXTENSION_NAME);
+  if (sync_validation) extensions.push_back(VK_EXT_VALIDATION_FEATURES_EXTENSION_NAME);
+  vk::InstanceCreateInfo info{.pNext = sync_validation ? &features : nullptr,
+                              .pApplicationInfo = &app,
                               .enabledLayerCount = static_cast<uint32_t>(layers.size()),
                               .ppEnabledLayerNames = layers.data(),
                               .enabledExtensionCount = static_cast<uint32_t>(extensions.size()),

@@ -289,6 +289,8 @@ TEST_F(Core, TimestampsNameEveryStage) {
   ASSERT_TRUE(slot);
   (*slot)->cmd().fill(a, 1);
   (*slot)->cmd().mark("first");
+  // a written by the first fill, written again by the second
+  (*slot)->cmd().barrier(gpu::Hazard::TransferToTransfer);
   (*slot)->cmd().fill(a, 2);
   (*slot)->cmd().mark("second");
   ASSERT_TRUE(ring.submit(**slot));
@@ -326,6 +328,8 @@ TEST_F(Core, TraceTimesEveryDispatchInsideTheStages) {
     cmd.barrier(gpu::Hazard::ComputeToTransfer);
     cmd.copy(gx, gy, 1024);
     cmd.mark("second");
+    // gx read by the copy, written by the fill
+    cmd.barrier(gpu::Hazard::TransferToTransfer);
     cmd.fill(gx, 1);  // after the last mark: in no stage
     ASSERT_TRUE(ring.submit(**slot));
     ASSERT_TRUE(ring.wait(**slot));
@@ -357,6 +361,30 @@ TEST_F(Core, TraceTimesEveryDispatchInsideTheStages) {
 
 namespace {
 // The net under every GPU test: a validation error is counted (and GpuTest fails on a non-zero count).
+// Synchronization validation is on with validation: a kernel that reads what the previous dispatch
+// wrote, with no barrier between them, computes the right values on lavapipe (one command at a time)
+// and races on a GPU; the layer reports the hazard, and the same pair with its barrier is clean.
+TEST(CoreNoFixture, MissingBarrierIsAValidationError) {
+  gpu::Context ctx(gpu::ContextOptions{.validation = true, .quiet = true});
+  gpu::Kernel k(ctx, gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8});
+  Buffer a(ctx, 64 * 64 * 4), b(ctx, 64 * 64 * 4), c(ctx, 64 * 64 * 4), d(ctx, 64 * 64 * 4);
+  const int32_t size[2] = {64, 64};
+  for (bool barrier : {true, false}) {
+    const uint64_t before = ctx.validation_errors();
+    ctx.submit_and_wait([&](gpu::CommandList& cmd) {
+      cmd.dispatch(k, {a, b, c}, {4, 4, 1}, size, sizeof(size));  // writes b (the x gradient of a)
+      // b written by the first gradient, read by the second
+      if (barrier) cmd.barrier(gpu::Hazard::ComputeToCompute);
+      cmd.dispatch(k, {b, c, d}, {4, 4, 1}, size, sizeof(size));  // reads b, writes c and d
+    });
+    if (barrier) {
+      EXPECT_EQ(ctx.validation_errors(), before);
+    } else {
+      EXPECT_GE(ctx.validation_errors(), before + 1) << "synchronization validation is off";
+    }
+  }
+}
+
 TEST(CoreNoFixture, ValidationErrorsAreCounted) {
   gpu::Context ctx(gpu::ContextOptions{.validation = true, .quiet = true});
   ASSERT_EQ(ctx.validation_errors(), 0u);
