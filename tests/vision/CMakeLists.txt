@@ -16,10 +16,18 @@ add_test(NAME tvl1.descriptor_set_fallback COMMAND test_tvl1_flow --gtest_filter
 set_tests_properties(tvl1.descriptor_set_fallback PROPERTIES ENVIRONMENT "MRNAV_PUSH_DESCRIPTORS=0" LABELS "vision;tvl1")
 # The stopping rule sums per subgroup: the kernels and the whole flow at subgroup sizes other than
 # lavapipe's default 8 (desktop GPUs have 32 or 64). lavapipe's subgroup is its vector width in floats:
-# 128-bit vectors give 4, 512-bit ones 16 (on a CPU without AVX-512, LLVM splits them: slower, the same
-# values). Tvl1Stages.DeviceHasTheExpectedSubgroupSize fails if the driver ignored the width. New mapped
-# buffers start as 0xff bytes (NaN; MRNAV_POISON_BUFFERS), as a GPU's unwritten memory may.
-foreach(size_bits 4:128 16:512)
+# 128-bit vectors give 4, 512-bit ones 16 (those only on a CPU with AVX-512, read at configure time:
+# elsewhere LLVM would split every vector, untried here). Tvl1Stages.DeviceHasTheExpectedSubgroupSize
+# fails if the driver ignored the width. New mapped buffers start as 0xff bytes (NaN;
+# MRNAV_POISON_BUFFERS), as a GPU's unwritten memory may.
+set(subgroup_runs 4:128)
+if(EXISTS /proc/cpuinfo)
+  file(STRINGS /proc/cpuinfo cpu_flags REGEX "^flags" LIMIT_COUNT 1)
+  if(cpu_flags MATCHES "[ \t]avx512f( |$)")
+    list(APPEND subgroup_runs 16:512)
+  endif()
+endif()
+foreach(size_bits ${subgroup_runs})
   string(REPLACE ":" ";" pair ${size_bits})
   list(GET pair 0 size)
   list(GET pair 1 bits)
