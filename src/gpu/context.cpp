@@ -71,14 +71,11 @@ bool has_layer(const vk::raii::Context& loader, const char* name) {
   return false;
 }
 
-bool has_instance_extension(const vk::raii::Context& loader, const char* name) {
-  for (const auto& e : loader.enumerateInstanceExtensionProperties())
-    if (std::strcmp(e.extensionName, name) == 0) return true;
-  return false;
-}
-
-bool layer_has_extension(const vk::raii::Context& loader, const char* layer, const char* name) {
-  for (const auto& e : loader.enumerateInstanceExtensionProperties(std::string(layer)))
+// An instance extension of the loader and its implicit layers, or with `layer` one that layer provides.
+bool has_instance_extension(const vk::raii::Context& loader, const char* name, const char* layer = nullptr) {
+  const auto all = layer ? loader.enumerateInstanceExtensionProperties(std::string(layer))
+                         : loader.enumerateInstanceExtensionProperties();
+  for (const auto& e : all)
     if (std::strcmp(e.extensionName, name) == 0) return true;
   return false;
 }
@@ -95,8 +92,9 @@ vk::raii::Instance make_instance(const vk::raii::Context& loader, bool validatio
   if (debug_utils) extensions.push_back(VK_EXT_DEBUG_UTILS_EXTENSION_NAME);
   const vk::ValidationFeatureEnableEXT sync = vk::ValidationFeatureEnableEXT::eSynchronizationValidation;
   const vk::ValidationFeaturesEXT features{.enabledValidationFeatureCount = 1, .pEnabledValidationFeatures = &sync};
-  const bool sync_validation = validation && env_flag("MRNAV_SYNC_VALIDATION", true) &&
-                               layer_has_extension(loader, kValidationLayer, VK_EXT_VALIDATION_FEATURES_EXTENSION_NAME);
+  const bool sync_validation =
+      validation && env_flag("MRNAV_SYNC_VALIDATION", true) &&
+      has_instance_extension(loader, VK_EXT_VALIDATION_FEATURES_EXTENSION_NAME, kValidationLayer);
   if (sync_validation) extensions.push_back(VK_EXT_VALIDATION_FEATURES_EXTENSION_NAME);
   vk::InstanceCreateInfo info{.pNext = sync_validation ? &features : nullptr,
                               .pApplicationInfo = &app,

@@ -234,6 +234,7 @@ int run(const Options& o) {
     std::vector<Method*> methods{&mq, &mf, &di};
     if (!o.skip_opencv_tvl1) methods.push_back(&tv);
     run_rounds(methods, o.repeat);
+    const double eq = epe_of(mq, truth), ef = epe_of(mf, truth), ed = epe_of(di, truth);
     const double tv_epe = o.skip_opencv_tvl1 ? std::nan("") : epe_of(tv, truth);
     const double tv_ms = o.skip_opencv_tvl1 ? std::nan("") : tv.median_ms();
     const double rq = median_ratio(tv, mq), rf = median_ratio(tv, mf);
@@ -241,17 +242,17 @@ int run(const Options& o) {
         {{"pair", p.name},
          {"width", a.width()},
          {"height", a.height()},
-         {"mrnav_quality", {{"epe", epe_of(mq, truth)}, {"ms", mq.median_ms()}, {"iterations", total_iterations(pq)}}},
-         {"mrnav_fast", {{"epe", epe_of(mf, truth)}, {"ms", mf.median_ms()}, {"iterations", total_iterations(pf)}}},
+         {"mrnav_quality", {{"epe", eq}, {"ms", mq.median_ms()}, {"iterations", total_iterations(pq)}}},
+         {"mrnav_fast", {{"epe", ef}, {"ms", mf.median_ms()}, {"iterations", total_iterations(pf)}}},
          {"opencv_tvl1", {{"epe", tv_epe}, {"ms", tv_ms}}},
-         {"opencv_dis_medium", {{"epe", epe_of(di, truth)}, {"ms", di.median_ms()}}},
+         {"opencv_dis_medium", {{"epe", ed}, {"ms", di.median_ms()}}},
          {"ratio_opencv_tvl1_to_quality", rq},
          {"ratio_opencv_tvl1_to_fast", rf}});
     if (!o.json)
       fmt::print("| {} {}x{} | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms | {:.3f} px / {:.0f} ms "
                  "| {:.3f} px / {:.0f} ms | {:.1f}x | {:.1f}x |\n",
-                 p.name, a.width(), a.height(), epe_of(mq, truth), mq.median_ms(), epe_of(mf, truth),
-                 mf.median_ms(), tv_epe, tv_ms, epe_of(di, truth), di.median_ms(), rq, rf);
+                 p.name, a.width(), a.height(), eq, mq.median_ms(), ef, mf.median_ms(), tv_epe, tv_ms, ed,
+                 di.median_ms(), rq, rf);
   }
 
   if (!o.json && o.part != "pairs") {
