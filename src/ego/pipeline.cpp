@@ -113,27 +113,51 @@ gpu::Result<> EgoPipeline::submit_and_wait(const std::function<void(gpu::Command
   return {};
 }
 
+bool EgoPipeline::builds_pyramids() const {
+  return params_.method == MotionMethod::Gradients || params_.estimate_both || params_.gradient_fallback;
+}
+
 gpu::Result<std::optional<PairResult>> EgoPipeline::push(const ImageF& frame, const PairExtras& extras) {
   const auto& k = camera_.intrinsics;
-  const auto& g = depth_camera_.intrinsics;
-  const int stride = params_.depth_stride;
   if (frame.width() != k.width || frame.height() != k.height)
     return std::unexpected(gpu::GpuError{fmt::format("ego pipeline: frame is {}x{}, the camera {}x{}", frame.width(),
                                                      frame.height(), k.width, k.height)});
+  return push_pair(&frame, extras);
+}
+
+gpu::Result<std::optional<PairResult>> EgoPipeline::push(const PairExtras& extras) {
+  if (builds_pyramids())
+    return std::unexpected(gpu::GpuError{"ego pipeline: the gradient estimate may run, so a frame needs its image"});
+  return push_pair(nullptr, extras);
+}
+
+gpu::Result<std::optional<PairResult>> EgoPipeline::push_pair(const ImageF* frame, const PairExtras& extras) {
+  const auto& k = camera_.intrinsics;
+  const auto& g = depth_camera_.intrinsics;
+  const int stride = params_.depth_stride;
+  if (extras.flow && (extras.flow_u || extras.flow_v))
+    return std::unexpected(gpu::GpuError{"ego pipeline: a pair's flow is a CPU field or device buffers, not both"});
   PairResult res;
   const int next = frames_ == 0 ? current_ : 1 - current_;
   int64_t t0 = monotonic_ns();
-  copy_in(ctx_, frame_, frame);
-  if (auto r = submit_and_wait([&](gpu::CommandList& cmd) {
-        pyramid_[next].record(cmd, frame_);
-        cmd.mark("pyramid");
-      });
-      !r)
-    return std::unexpected(r.error());
+  if (frame && builds_pyramids()) {
+    copy_in(ctx_, frame_, *frame);
+    if (auto r = submit_and_wait([&](gpu::CommandList& cmd) {
+          pyramid_[next].record(cmd, frame_);
+          cmd.mark("pyramid");
+        });
+        !r)
+      return std::unexpected(r.error());
+  }
   res.pyramid_ms = ms_since(t0);
   if (frames_++ == 0) {
     current_ = next;
     return std::optional<PairResult>{};
+  }
+  if (!extras.has_flow() && !builds_pyramids()) {
+    current_ = next;
+    return std::unexpected(gpu::GpuError{fmt::format(
+        "ego pipeline: pair {} has no flow, and the gradient estimate is off (gradient_fallback)", frames_ - 1)});
   }
   const ImagePyramid& a = pyramid_[current_];
   const ImagePyramid& b = pyramid_[next];
@@ -143,9 +167,10 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push(const ImageF& frame, co
   // fused depth carried from the last pair (on the depth grid), else the static bases.
   t0 = monotonic_ns();
   int64_t c0 = cpu_ns();
-  const bool flow_used = params_.method == MotionMethod::Flow && extras.flow;
+  const bool has_flow = extras.has_flow();
+  const bool flow_used = params_.method == MotionMethod::Flow && has_flow;
   const bool run_gradients = !flow_used || params_.estimate_both;
-  const bool run_flow = extras.flow && (flow_used || params_.estimate_both);
+  const bool run_flow = has_flow && (flow_used || params_.estimate_both);
   ScaleSource basis_scale = scale_of(bases_);
   enum class Source { Static, DepthImage, Fused } source = Source::Static;
   if (extras.depth_a) {
@@ -201,22 +226,38 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push(const ImageF& frame, co
   res.ego_ms = ms_since(t0);
   res.ego_cpu_ms = cpu_ms_since(c0);
 
-  if (extras.flow) {
+  if (has_flow) {
     t0 = monotonic_ns();
     c0 = cpu_ns();
-    std::vector<float> scratch;
-    copy_flow_in(ctx_, stride > 1 ? flow_u_ : grid_u_, extras.flow->u, scratch);
-    copy_flow_in(ctx_, stride > 1 ? flow_v_ : grid_v_, extras.flow->v, scratch);
-    if (stride > 1) {
-      // The flow on the depth grid: every stride-th pixel, in grid pixels.
+    const gpu::Buffer* full_u = &flow_u_;
+    const gpu::Buffer* full_v = &flow_v_;
+    if (extras.flow) {
+      std::vector<float> scratch;
+      copy_flow_in(ctx_, stride > 1 ? flow_u_ : grid_u_, extras.flow->u, scratch);
+      copy_flow_in(ctx_, stride > 1 ? flow_v_ : grid_v_, extras.flow->v, scratch);
+    } else {
+      full_u = extras.flow_u;
+      full_v = extras.flow_v;
+    }
+    if (stride > 1 || !extras.flow) {
       if (auto r = submit_and_wait([&](gpu::CommandList& cmd) {
-            // flow written by the upload, read by the resampling
-            cmd.barrier(gpu::Hazard::TransferToCompute);
-            const float s = float(stride), gain = 1.0f / s;
-            ops_.resample(cmd, vision::Interp::Bilinear, flow_u_, k.width, k.height, grid_u_, g.width, g.height, s, s,
-                          gain);
-            ops_.resample(cmd, vision::Interp::Bilinear, flow_v_, k.width, k.height, grid_v_, g.width, g.height, s, s,
-                          gain);
+            if (stride > 1) {
+              // the flow written by the upload or by the caller's compute shaders, read by the resampling
+              cmd.barrier(extras.flow ? gpu::Hazard::TransferToCompute : gpu::Hazard::ComputeToCompute);
+              // The flow on the depth grid: every stride-th pixel, in grid pixels.
+              const float s = float(stride), gain = 1.0f / s;
+              ops_.resample(cmd, vision::Interp::Bilinear, *full_u, k.width, k.height, grid_u_, g.width, g.height, s,
+                            s, gain);
+              ops_.resample(cmd, vision::Interp::Bilinear, *full_v, k.width, k.height, grid_v_, g.width, g.height, s,
+                            s, gain);
+            } else {
+              // the caller's flow, written by its compute shaders, read by the copies
+              cmd.barrier(gpu::Hazard::ComputeToTransfer);
+              cmd.copy(*full_u, grid_u_, vision::float_bytes(g.width, g.height));
+              cmd.copy(*full_v, grid_v_, vision::float_bytes(g.width, g.height));
+              // the grid's flow written by the copies, read by the fit's passes (later submissions)
+              cmd.barrier(gpu::Hazard::TransferToCompute);
+            }
           });
           !r)
         return std::unexpected(r.error());
@@ -247,7 +288,7 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push(const ImageF& frame, co
     res.scale = ScaleSource::Odometry;
   }
 
-  if (extras.flow) {
+  if (has_flow) {
     t0 = monotonic_ns();
     c0 = cpu_ns();
     const bool measure = observable && chosen.confidence >= params_.min_confidence && extras.measure_depth;

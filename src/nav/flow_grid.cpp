@@ -45,6 +45,7 @@ ego::PipelineParams ego_params(const daemon::DaemonConfig& c) {
   ego::PipelineParams p;
   p.method = ego::MotionMethod::Flow;
   p.estimate_both = false;  // the frame path runs only the estimate it uses
+  p.gradient_fallback = false;  // every pair after the first has its flow: no image pyramids
   const ego::Robust robust = c.ego.robust == "tukey" ? ego::Robust::Tukey
                              : c.ego.robust == "huber" ? ego::Robust::Huber
                                                        : ego::Robust::LeastSquares;
@@ -157,16 +158,14 @@ void obstacle_depth(const ego::DepthState& state, const Intrinsics& k, const Cam
 }  // namespace
 
 struct FlowGridExtension::State {
-  State(gpu::Context& ctx, int w, int h, const vision::TvL1Params& fp, const CameraFile& camera, ego::Bases bases,
+  State(gpu::Context& c, int w, int h, const vision::TvL1Params& fp, const CameraFile& camera, ego::Bases bases,
         const ego::PipelineParams& ep)
-      : ops(ctx), flow(ctx, ops, w, h, fp), pipe(ctx, ops, camera, std::move(bases), ep), image(w, h), field(w, h) {}
+      : ctx(c), ops(c), flow(c, ops, w, h, fp), pipe(c, ops, camera, std::move(bases), ep) {}
+  gpu::Context& ctx;
   vision::ImageOps ops;
-  vision::TvL1Flow flow;
+  vision::TvL1Flow flow;  // its u() and v() go to the egomotion and depth stage in place
   ego::EgoPipeline pipe;
-  ImageF image;
-  FlowField field;
-  gpu::Buffer image_back, u_back, v_back;  // readback copies where device memory is not mapped
-  bool mapped = true;
+  bool have_flow = false;  // TV-L1 has made a pair's flow (flow() downloads it)
   bool pair = false;  // this frame's record() recorded a flow
   bool key = false;   // this frame is a keyframe (its record() ran the flow)
   int64_t previous_t_ns = 0;  // the last keyframe's capture time
@@ -200,13 +199,6 @@ void FlowGridExtension::setup(gpu::Context& ctx, const std::vector<daemon::Level
   s_ = std::make_unique<State>(ctx, w, h, flow_params_, camera, std::move(bases), ego_params(config_));
   s_->mount = camera.mount;
   s_->band = flow_grid_params(config_);
-  const size_t bytes = size_t(w) * size_t(h) * sizeof(float);
-  s_->mapped = s_->flow.u().mapped() != nullptr;
-  if (!s_->mapped) {
-    s_->image_back = gpu::Buffer(ctx, bytes, gpu::MemoryUse::Readback);
-    s_->u_back = gpu::Buffer(ctx, bytes, gpu::MemoryUse::Readback);
-    s_->v_back = gpu::Buffer(ctx, bytes, gpu::MemoryUse::Readback);
-  }
   spdlog::info("flow-grid: TV-L1 {}x{} (preset {}), egomotion from the flow, scale from {}", w, h,
                config_.flow.preset, config_.ego.scale == "odometry" ? "odometry" : "the bases");
 }
@@ -240,22 +232,8 @@ void FlowGridExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& fr
   s.key = is_keyframe(frame);
   s.pair = false;
   if (!s.key) return;  // collect() hands out the last keyframe pair's depth again
+  // The flow stays on the device: the egomotion and depth stage reads it in collect().
   s.pair = s.flow.record_frame(cmd, level0);  // marks "pyramid" (its own) and "flow"
-  if (s.mapped) {
-    // the flow written by TV-L1 (and level 0 by the GPU stage), read by the CPU after the fence
-    cmd.barrier(gpu::Hazard::ComputeToHost);
-    return;
-  }
-  const size_t bytes = s.image.bytes();
-  // level 0 and the flow written by compute shaders, read by the copies to the readback buffers
-  cmd.barrier(gpu::Hazard::ComputeToTransfer);
-  cmd.copy(level0, s.image_back, bytes);
-  if (s.pair) {
-    cmd.copy(s.flow.u(), s.u_back, bytes);
-    cmd.copy(s.flow.v(), s.v_back, bytes);
-  }
-  // the readback buffers written by the copies, read by the CPU after the fence
-  cmd.barrier(gpu::Hazard::TransferToHost);
 }
 
 void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput& out) {
@@ -265,17 +243,14 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
     hand_out(out);
     return;
   }
-  const size_t bytes = s.image.bytes();
-  std::memcpy(s.image.data(), (s.mapped ? frame.current->levels[0] : s.image_back).mapped(), bytes);
-
   ego::PairExtras extras;
   last_ = {};
   last_.pair = s.pair;
   last_.keyframe = true;
   if (s.pair) {
-    std::memcpy(s.field.u.data(), (s.mapped ? s.flow.u() : s.u_back).mapped(), bytes);
-    std::memcpy(s.field.v.data(), (s.mapped ? s.flow.v() : s.v_back).mapped(), bytes);
-    extras.flow = &s.field;
+    extras.flow_u = &s.flow.u();
+    extras.flow_v = &s.flow.v();
+    s.have_flow = true;
     if (config_.ego.scale == "odometry") {
       const auto a = s.odometry.at(s.previous_t_ns);
       const auto b = s.odometry.at(frame.stamp.t_ns);
@@ -303,7 +278,7 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
   // below, the rest of its time (CPU solves, uploads, submits, waits beyond the GPU's time) as the
   // host part "ego+depth host" (the profile's; GpuStage takes both out of "collect").
   const int64_t t_push = parts().begin();
-  auto r = s.pipe.push(s.image, extras);
+  auto r = s.pipe.push(extras);
   const double push_ms = parts().enabled() ? ns_to_ms(monotonic_ns() - t_push) : 0.0;
   if (!r) {
     if (!s.warned) spdlog::warn("flow-grid: the egomotion and depth stage failed: {}", r.error().what);
@@ -358,7 +333,13 @@ void FlowGridExtension::hand_out(daemon::GpuOutput& out) const {
   out.depth_carried_m = known ? (s.depth_pose->translation() - s.measured_pose->translation()).norm() : 0.0;
 }
 
-FlowField FlowGridExtension::flow() const { return s_ ? s_->field : FlowField(); }
+FlowField FlowGridExtension::flow() const {
+  if (!s_ || !s_->have_flow) return FlowField();
+  FlowField f(s_->flow.width(), s_->flow.height());
+  gpu::download(s_->ctx, s_->flow.u(), f.u.pixels());
+  gpu::download(s_->ctx, s_->flow.v(), f.v.pixels());
+  return f;
+}
 
 FlowField FlowGridExtension::translational_flow() const {
   return s_ ? s_->pipe.depth().translational_flow() : FlowField();

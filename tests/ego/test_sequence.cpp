@@ -178,4 +178,69 @@ TEST(EgoSequence, ArcWithLearnedBasesMeetsTheBounds) {
   EXPECT_EQ(ctx.validation_errors(), errors_before);
 }
 
+// The frame path hands TV-L1's flow over in device buffers and builds no image pyramids
+// (gradient_fallback off): the same pairs give the same motions and the same fused depth as the flow
+// handed over as a CPU field, since the GPU reads the same numbers either way.
+TEST(EgoSequence, FlowInDeviceBuffersGivesWhatTheCpuFieldGives) {
+  const fs::path dir = test::scratch_dir();
+  const Intrinsics k = test::test_camera(160, 120);
+  write_sequence(dir / "arc", scene_with_boxes(), k, drive(8, true));
+  const Sequence arc = read_sequence(dir / "arc", std::nullopt);
+  gpu::Context& ctx = test::context();
+  const uint64_t errors_before = ctx.validation_errors();
+  const vision::ImageOps ops(ctx);
+  const Bases bases = prior_bases(k, kMount);
+  PipelineParams p;
+  p.estimate_both = false;
+  EgoPipeline field(ctx, ops, arc.camera(), bases, p);
+  p.gradient_fallback = false;
+  EgoPipeline device(ctx, ops, arc.camera(), bases, p);
+  EXPECT_TRUE(field.builds_pyramids());
+  EXPECT_FALSE(device.builds_pyramids());
+  // A pipeline that may estimate from gradients needs the frame.
+  auto no_image = field.push(PairExtras{});
+  ASSERT_FALSE(no_image);
+  EXPECT_NE(no_image.error().what.find("needs its image"), std::string::npos) << no_image.error().what;
+
+  gpu::Buffer u(ctx, vision::float_bytes(k.width, k.height)), v(ctx, vision::float_bytes(k.width, k.height));
+  int pairs = 0;
+  for (int i = 0; i < arc.frames(); ++i) {
+    SCOPED_TRACE(i);
+    PairExtras a, b;
+    std::optional<FlowField> f;
+    if (i > 0) {
+      f = arc.flow(i - 1);
+      a.flow = &*f;
+      gpu::upload(ctx, u, f->u.data(), f->u.bytes());
+      gpu::upload(ctx, v, f->v.data(), f->v.bytes());
+      b.flow_u = &u;
+      b.flow_v = &v;
+      a.distance = b.distance = arc.odometry_distance(i - 1);
+    }
+    auto ra = field.push(arc.frame(i), a);
+    auto rb = device.push(b);
+    ASSERT_TRUE(ra) << ra.error().what;
+    ASSERT_TRUE(rb) << rb.error().what;
+    ASSERT_EQ(bool(*ra), bool(*rb));
+    if (!*ra) continue;
+    ++pairs;
+    const PairResult &x = **ra, &y = **rb;
+    EXPECT_EQ(x.method, MotionMethod::Flow);
+    EXPECT_EQ(y.method, MotionMethod::Flow);
+    EXPECT_FALSE(y.gradients);
+    EXPECT_LE((x.motion.rotation - y.motion.rotation).norm(), 1e-12);
+    EXPECT_LE((x.motion.translation - y.motion.translation).norm(), 1e-12);
+    EXPECT_EQ(x.depth_updated, y.depth_updated);
+    EXPECT_TRUE(test::images_near(device.depth().fused_depth(), field.depth().fused_depth(), {.abs = 1e-6, .rel = 0.0}));
+    // The motion is the arc's, not only the same for both (a flow that did not arrive would agree too).
+    EXPECT_LT(rotation_error_deg(y.motion.rotation, arc.motion(i - 1).rotation), 0.1);
+  }
+  EXPECT_EQ(pairs, arc.frames() - 1);
+  // Without the gradient estimate, a pair must bring its flow.
+  auto no_flow = device.push(PairExtras{});
+  ASSERT_FALSE(no_flow);
+  EXPECT_NE(no_flow.error().what.find("has no flow"), std::string::npos) << no_flow.error().what;
+  EXPECT_EQ(ctx.validation_errors(), errors_before);
+}
+
 }  // namespace

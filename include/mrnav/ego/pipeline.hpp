@@ -15,7 +15,8 @@
 //
 // Contract: built at setup for one camera and image size (allocates everything); push() runs on one
 // thread (the GPU thread) and blocks until the pair's GPU work is done (egomotion needs a CPU solve per
-// pass). Until the TV-L1 class is wired in, flow comes from the caller as a CPU field.
+// pass). The flow comes from the caller: a CPU field (files, tests), or device buffers that TV-L1 left
+// on the same context (the frame path: nothing downloaded, nothing uploaded again).
 #include <optional>
 #include <string>
 #include <vector>
@@ -44,6 +45,10 @@ struct PipelineParams {
   // depth" has the measurements behind the choice.
   MotionMethod method = MotionMethod::Flow;
   bool estimate_both = true;      // also run the method not used (for evaluation); off on the frame path
+  // A pair without a flow is estimated from image gradients. Off with method Flow and estimate_both off,
+  // the gradient estimate never runs, and no frame's pyramid is built (4 ms a frame at 320x240 on
+  // lavapipe): a pair must then bring its flow.
+  bool gradient_fallback = true;
   bool fused_basis = true;        // the confident fused depth becomes the next pair's translational basis
   double min_confidence = 0.2;    // a motion less confident than this updates no depth
   bool warm_start = true;         // start each estimate from the previous pair's motion
@@ -53,6 +58,11 @@ struct PipelineParams {
 
 struct PairExtras {
   const FlowField* flow = nullptr;       // flow of A into B (unknown = NaN or > 1e9), for the fit and depth
+  // Or the same in device buffers of this context, full resolution, finite everywhere (TV-L1's u() and
+  // v()), written by earlier submissions on its queue: read in place. Not with `flow`.
+  const gpu::Buffer* flow_u = nullptr;
+  const gpu::Buffer* flow_v = nullptr;
+  bool has_flow() const { return flow || (flow_u && flow_v); }
   std::optional<double> distance;        // the camera's displacement A -> B from odometry, metres
   const ImageF* depth_a = nullptr;       // a depth image of A (metres, 0 = none): the basis for this pair
   bool measure_depth = true;             // false: keep the fused depth (propagated), measure none
@@ -96,10 +106,17 @@ class EgoPipeline {
   // The next frame (grey float, 0..255). The first frame of a stream only builds its pyramid (empty
   // result); every later one is a pair with the previous frame.
   gpu::Result<std::optional<PairResult>> push(const ImageF& frame, const PairExtras& extras = {});
+  // The same for a pipeline that builds no pyramids (builds_pyramids() false): the frame is known by the
+  // flow into it alone.
+  gpu::Result<std::optional<PairResult>> push(const PairExtras& extras);
+  // The gradient estimate may run (method, estimate_both, gradient_fallback), so every frame's pyramid is
+  // built.
+  bool builds_pyramids() const;
   // Start a new stream (forget the previous frame, the fused depth and the motion).
   void reset();
 
  private:
+  gpu::Result<std::optional<PairResult>> push_pair(const ImageF* frame, const PairExtras& extras);
   gpu::Result<> submit_and_wait(const std::function<void(gpu::CommandList&)>& record,
                                 std::vector<gpu::StageTime>* stages = nullptr);
 

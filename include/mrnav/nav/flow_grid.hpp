@@ -26,8 +26,9 @@
 // the motion.
 //
 // Contract: a daemon::GpuExtension, used by the GPU thread only. record() records the flow into the
-// frame's command buffer; collect() (after the fence) runs the egomotion and depth stage, which submits
-// and waits on the same queue (it needs a CPU solve per pass), and fills the outputs. Nothing is
+// frame's command buffer; collect() (after the fence) runs the egomotion and depth stage on that flow in
+// place (no download; no image pyramids: the gradient estimate is off), which submits and waits on the
+// same queue (it needs a CPU solve per pass), and fills the outputs. Nothing is
 // allocated per frame; nothing throws on the frame path: a failed submit leaves the outputs empty and
 // logs once.
 #include <memory>
