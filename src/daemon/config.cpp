@@ -43,6 +43,10 @@ void read_robot(const Table& t, DaemonConfig::Robot& r) {
   r.drive = t.string("drive", r.drive, {"vel-rvel", "vel2"});
   r.enable_motors = t.boolean("enable_motors", r.enable_motors);
   r.sonar = t.boolean("sonar", r.sonar);
+  r.sonar_stop_m = t.number("sonar_stop_m", r.sonar_stop_m, {0, 3});
+  r.sonar_margin_m = t.number("sonar_margin_m", r.sonar_margin_m, {0, 0.5});
+  r.sonar_max_age_ms = int_key(t, "sonar_max_age_ms", r.sonar_max_age_ms, {100, 10000});
+  if (r.sonar_stop_m > 0 && !r.sonar) t.fail("sonar_stop_m", "the sonar guard needs sonar = true");
   r.has_bumpers = t.boolean("has_bumpers", r.has_bumpers);
   r.stop_on_stall = t.boolean("stop_on_stall", r.stop_on_stall);
   r.max_speed_mps = t.number("max_speed_mps", r.max_speed_mps, {0.01, 2.2});
@@ -306,6 +310,10 @@ MotorOptions motor_options(const DaemonConfig& c) {
   m.max_w_radps = deg2rad(c.robot.max_turn_rate_degps);
   m.stop_on_stall = c.robot.stop_on_stall;
   m.has_bumpers = c.robot.has_bumpers;
+  m.sonar_stop_m = c.robot.sonar ? c.robot.sonar_stop_m : 0.0;
+  m.sonar_margin_m = c.robot.sonar_margin_m;
+  m.sonar_max_age_ns = c.robot.sonar_max_age_ms * kMs;
+  if (c.robot.decel_mps2 > 0) m.sonar_decel_mps2 = c.robot.decel_mps2;
   return m;
 }
 

@@ -29,6 +29,16 @@ const char* to_string(StopReason r) {
   return "?";
 }
 
+const char* to_string(SonarHold h) {
+  switch (h) {
+    case SonarHold::None: return "clear";
+    case SonarHold::Slowed: return "slowed";
+    case SonarHold::Blocked: return "blocked";
+    case SonarHold::NoEcho: return "no fresh echo";
+  }
+  return "?";
+}
+
 MotorLoop::MotorLoop(robot::Pioneer& robot, Latest<MotorCommand>& commands, Latest<robot::RobotState>& odometry,
                      const MotorOptions& options, Profile* profile)
     : robot_(robot), commands_(commands), odometry_(odometry), options_(options), profile_(profile) {}
@@ -86,12 +96,15 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
     v = std::clamp(std::isfinite(command_.v_mps) ? command_.v_mps : 0.0, -options_.max_v_mps, options_.max_v_mps);
     w = std::clamp(std::isfinite(command_.w_radps) ? command_.w_radps : 0.0, -options_.max_w_radps, options_.max_w_radps);
   }
+  // The sonar guard: only while translating (a stop or a turn in place keeps its last state).
+  if (options_.sonar_stop_m > 0.0 && v != 0.0) v = sonar_guard(v, state, now_ns);
+  const bool held = sonar_hold_ == SonarHold::Blocked || sonar_hold_ == SonarHold::NoEcho;
   target_v_ = v, target_w_ = w;
 
   const auto units = robot_.velocity_units(v, w);
   const auto& sent = robot_.last_velocity();
   const bool changed = !sent.valid || units.first != sent.a || units.second != sent.b;
-  const bool stopping = reason != StopReason::None;
+  const bool stopping = reason != StopReason::None || (held && v == 0.0);
   int64_t next = now_ns + 100'000'000;
   if (changed) {
     if (stopping || now_ns - sent.t_ns >= options_.min_interval_ns) robot_.send_velocity(v, w, now_ns);
@@ -109,6 +122,44 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
   next = std::min(next, robot_.last_velocity().t_ns + options_.refresh_ns);
   if (reason == StopReason::None) next = std::min(next, command_.issued_ns + options_.command_timeout_ns + 1);
   return {true, std::max(next, now_ns)};
+}
+
+double MotorLoop::sonar_guard(double v, const robot::RobotState& state, int64_t now_ns) {
+  const int dir = v > 0.0 ? 1 : -1;
+  const char* way = dir > 0 ? "forward" : "backward";
+  const robot::Chassis& chassis = robot::chassis_for_subclass(robot_.params().subclass);
+  const robot::SonarClearance c =
+      robot::sonar_clearance(state.sonar, chassis, dir, options_.sonar_margin_m, now_ns, options_.sonar_max_age_ns);
+  double cap = 0.0;
+  if (c.stale < 0) {
+    // v T + v^2 / (2 a) = d: the speed from which the robot stops within d after the delay T.
+    const double a = std::max(options_.sonar_decel_mps2, 0.05), t = kSonarDelayS;
+    const double d = std::max(c.free_m - options_.sonar_stop_m, 0.0);
+    cap = std::isfinite(d) ? -a * t + std::sqrt(a * a * t * t + 2.0 * a * d) : std::abs(v);
+  }
+  SonarHold hold = SonarHold::None;
+  if (c.stale >= 0) hold = SonarHold::NoEcho;
+  else if (cap < 0.01) hold = SonarHold::Blocked, cap = 0.0;  // under 1 cm/s: ARCOS's unit; hold
+  else if (cap < std::abs(v)) hold = SonarHold::Slowed;
+  const bool was_held = sonar_hold_ == SonarHold::Blocked || sonar_hold_ == SonarHold::NoEcho;
+  if (hold != sonar_hold_) {
+    if (hold == SonarHold::NoEcho) {
+      const robot::SonarEcho& e = state.sonar[size_t(c.stale)];
+      if (e.t_ns == 0)
+        spdlog::warn("motor: sonar: holding {} motion: sonar {} has not echoed yet", way, c.stale);
+      else
+        spdlog::warn("motor: sonar: holding {} motion: sonar {} has not echoed for {:.0f} ms (limit {:.0f})", way,
+                     c.stale, ns_to_ms(now_ns - e.t_ns), ns_to_ms(options_.sonar_max_age_ns));
+    } else if (hold == SonarHold::Blocked) {
+      spdlog::warn("motor: sonar: holding {} motion: an echo {:.2f} m {} (sonar {}; stop at {:.2f} m)", way, c.free_m,
+                   dir > 0 ? "ahead" : "behind", c.nearest, options_.sonar_stop_m);
+    } else if (was_held) {
+      spdlog::info("motor: sonar: {} motion free again ({:.2f} m)", way, c.free_m);
+    }
+    if ((hold == SonarHold::Blocked || hold == SonarHold::NoEcho) && !was_held) ++sonar_holds_;
+    sonar_hold_ = hold;
+  }
+  return dir * std::min(std::abs(v), cap);
 }
 
 bool MotorLoop::shutdown(int64_t now_ns) {

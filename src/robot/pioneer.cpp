@@ -262,6 +262,8 @@ void Pioneer::handle_sip(const Packet& p, int64_t now_ns) {
   s.front_bumpers = sip_.front_bumpers();
   s.rear_bumpers = sip_.rear_bumpers();
   s.flags = sip_.flags;
+  for (const auto& echo : sip_.sonars)
+    if (echo.number < kMaxSonars) s.sonar[echo.number] = {double(echo.range) * params_.range_conv * 1e-3, now_ns};
 }
 
 // ---------------------------------------------------------------------------------------------------

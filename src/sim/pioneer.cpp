@@ -7,6 +7,7 @@
 #include <spdlog/spdlog.h>
 
 #include "mrnav/core/error.hpp"
+#include "mrnav/robot/sonar.hpp"
 #include "mrnav/sim/random.hpp"
 
 namespace mrnav::sim {
@@ -129,6 +130,7 @@ void PioneerServer::handle_open(const arcos::Command& c) {
     case Cmd::Close:
       open_ = false;
       motors_ = false;
+      sonar_ = false;
       sync_ = 0;
       reset_motion();
       spdlog::info("sim pioneer: CLOSE at t = {:.3f} s", now_ * 1e-9);
@@ -169,7 +171,7 @@ void PioneerServer::handle_open(const arcos::Command& c) {
       if (v > 0) lim.rot_accel = deg2rad(v);
       else if (v < 0) lim.rot_decel = deg2rad(-v);
       break;
-    case Cmd::Sonar:
+    case Cmd::Sonar: sonar_ = v != 0; break;
     case Cmd::BumpStall:
     case Cmd::HostBaud: break;  // nothing to simulate (a pty has no baud rate)
     case Cmd::Stop: reset_motion(); break;
@@ -186,7 +188,7 @@ void PioneerServer::handle_open(const arcos::Command& c) {
       drive_.emergency_stop();
       break;
     case Cmd::Reset:
-      open_ = motors_ = false;
+      open_ = motors_ = sonar_ = false;
       sync_ = 0;
       reset_motion();
       drive_.reset_odometry();
@@ -285,6 +287,25 @@ void PioneerServer::send_sip() {
   s.flags = motors_ ? 1 : 0;
   s.compass = 0;
   s.sonars.clear();
+  if (sonar_) {
+    const robot::Chassis& body = robot::chassis_for_subclass("p3dx");
+    const Pose2& pose = drive_.true_pose();
+    constexpr int kPerSip = 3;
+    for (int ring = 0; ring < 2; ++ring)
+      for (int k = 0; k < kPerSip; ++k) {
+        const int n = sonar_next_[ring];
+        sonar_next_[ring] = ring * 8 + (n - ring * 8 + 1) % 8;
+        const robot::SonarUnit& u = body.sonars[size_t(n)];
+        const Eigen::Vector2d at = pose * Eigen::Vector2d(u.x, u.y);
+        double range = robot::kSonarMaxRangeM;
+        for (int r = -2; r <= 2; ++r) {
+          const double a = pose.theta + u.heading + robot::kSonarHalfBeamRad * r / 2.0;
+          range = std::min(range, world_.ray(at, Eigen::Vector2d(std::cos(a), std::sin(a)), robot::kSonarMaxRangeM));
+        }
+        const double units = std::round(range * 1e3 / params_.range_conv);
+        s.sonars.push_back({static_cast<uint8_t>(n), static_cast<uint16_t>(std::clamp(units, 0.0, 65535.0))});
+      }
+  }
   s.grip_state = 0, s.anport = 0, s.analog = 0, s.digin = 0xFF, s.digout = 0;
   s.battery_x10 = static_cast<uint16_t>(battery);
   s.charge_state = 0;

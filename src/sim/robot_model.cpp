@@ -1,5 +1,7 @@
 #include "mrnav/sim/robot_model.hpp"
 
+#include <tuple>
+
 #include <algorithm>
 #include <cmath>
 
@@ -74,6 +76,35 @@ std::string CollisionWorld::collision(const Pose2& p) const {
   for (const Rect& b : boxes_)
     if (overlap(centre, hx, f.half_width, p.theta, b.centre, b.half_x, b.half_y, b.yaw)) return b.name;
   return {};
+}
+
+double CollisionWorld::ray(const Eigen::Vector2d& o, const Eigen::Vector2d& dir, double max_m) const {
+  double t = max_m;
+  // The room from inside: where the ray leaves it.
+  if (dir.x() > 0) t = std::min(t, (room_.x_max - o.x()) / dir.x());
+  if (dir.x() < 0) t = std::min(t, (room_.x_min - o.x()) / dir.x());
+  if (dir.y() > 0) t = std::min(t, (room_.y_max - o.y()) / dir.y());
+  if (dir.y() < 0) t = std::min(t, (room_.y_min - o.y()) / dir.y());
+  for (const Rect& b : boxes_) {
+    // Slabs in the box's frame.
+    const double c = std::cos(b.yaw), s = std::sin(b.yaw);
+    const Eigen::Vector2d d0 = o - b.centre;
+    const double px = c * d0.x() + s * d0.y(), py = -s * d0.x() + c * d0.y();
+    const double dx = c * dir.x() + s * dir.y(), dy = -s * dir.x() + c * dir.y();
+    double lo = -1e300, hi = 1e300;
+    bool miss = false;
+    for (const auto& [p, d, h] : {std::tuple{px, dx, b.half_x}, std::tuple{py, dy, b.half_y}}) {
+      if (std::abs(d) < 1e-12) {
+        if (std::abs(p) > h) miss = true;
+        continue;
+      }
+      const double a = (-h - p) / d, z = (h - p) / d;
+      lo = std::max(lo, std::min(a, z));
+      hi = std::min(hi, std::max(a, z));
+    }
+    if (!miss && lo <= hi && hi >= 0.0) t = std::min(t, std::max(lo, 0.0));
+  }
+  return std::max(t, 0.0);
 }
 
 DiffDrive::DiffDrive(const Scenario& s, double track, const CollisionWorld* world)

@@ -27,3 +27,6 @@ if(SYSTEMD_ANALYZE)
   add_test(NAME mrnavd.service.verify COMMAND ${SYSTEMD_ANALYZE} verify ${CMAKE_CURRENT_BINARY_DIR}/verify/mrnavd.service)
   set_tests_properties(mrnavd.service.verify PROPERTIES LABELS daemon FAIL_REGULAR_EXPRESSION "mrnavd|rror|arning")
 endif()
+
+# The motor thread's sonar guard against the simulated Pioneer (driver, motor loop, ARCOS server).
+mrnav_add_test(test_sonar_guard SOURCES test_sonar_guard.cpp LIBS mrnav_daemon mrnav_sim LABELS daemon sim)

@@ -41,6 +41,10 @@ TEST(DaemonConfig, ShippedDefaultLoadsAndMatchesTheBuiltInDefaults) {
   EXPECT_EQ(c.flow.preset, d.flow.preset);
   EXPECT_FALSE(c.flow.warps.has_value());
   EXPECT_TRUE(c.goal.file.empty());
+  EXPECT_EQ(c.robot.sonar_stop_m, 0.0);  // the sonar guard is off unless asked for
+  EXPECT_EQ(c.robot.sonar_stop_m, d.robot.sonar_stop_m);
+  EXPECT_EQ(c.robot.sonar_margin_m, d.robot.sonar_margin_m);
+  EXPECT_EQ(c.robot.sonar_max_age_ms, d.robot.sonar_max_age_ms);
 }
 
 TEST(DaemonConfig, EveryMistakeIsOneLineNamingTheKey) {
@@ -62,6 +66,8 @@ TEST(DaemonConfig, EveryMistakeIsOneLineNamingTheKey) {
       {"[controller]\nstop_heading_deg = true\n", "controller.stop_heading_deg: expected a number"},
       {"[log]\nlevel = \"loud\"\n", "log.level: 'loud' is not one of trace"},
       {"[gpu]\ndevice = 3\n", "gpu.device: expected a string"},
+      {"[robot]\nsonar_stop_m = 0.4\n", "t.toml:2: robot.sonar_stop_m: the sonar guard needs sonar = true"},
+      {"[robot]\nsonar = true\nsonar_stop_m = 4\n", "robot.sonar_stop_m: 4 is out of range [0, 3]"},
       {"robot = 5\n", "robot: expected a table"},
       {"[robot\n", "t.toml:1:"},
       // Found by fuzz_daemon_config: toml++ quotes the newline it stopped at.
@@ -108,6 +114,17 @@ TEST(DaemonConfig, DriverAndMotorOptionsFollowTheConfig) {
   EXPECT_EQ(m.command_timeout_ns, 300'000'000);
   EXPECT_DOUBLE_EQ(m.max_v_mps, 0.4);
   EXPECT_FALSE(m.has_bumpers);
+  EXPECT_EQ(m.sonar_stop_m, 0.0);
+  // The sonar guard: its distance, corridor margin and echo age, and the robot's deceleration.
+  c = parse_config("[robot]\nsonar = true\nsonar_stop_m = 0.45\nsonar_margin_m = 0.1\nsonar_max_age_ms = 700\n"
+                   "decel_mps2 = 0.8\n",
+                   "t.toml");
+  EXPECT_TRUE(pioneer_options(c).sonar);
+  const auto g = motor_options(c);
+  EXPECT_DOUBLE_EQ(g.sonar_stop_m, 0.45);
+  EXPECT_DOUBLE_EQ(g.sonar_margin_m, 0.1);
+  EXPECT_EQ(g.sonar_max_age_ns, 700'000'000);
+  EXPECT_DOUBLE_EQ(g.sonar_decel_mps2, 0.8);
 }
 
 }  // namespace

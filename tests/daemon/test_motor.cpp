@@ -1,10 +1,12 @@
 // The motor loop, stepped on simulated time against a scripted robot (deterministic), and the motor
 // thread on a real clock against the fake ARCOS server over a pty (the 250 ms stop requirement).
+#include <cmath>
 #include <thread>
 
 #include <gtest/gtest.h>
 
 #include "fake_pioneer.hpp"
+#include "mrnav/core/geometry.hpp"
 #include "mrnav/daemon/motor.hpp"
 #include "mrnav/daemon/stats.hpp"
 #include "scripted_robot.hpp"
@@ -26,6 +28,7 @@ struct Rig {
   std::vector<std::pair<int64_t, Command>> sent;  // (time, command) as the robot received them
   int64_t last_sip = 0;
   uint8_t stall_lo = 0, stall_hi = 0;
+  std::vector<robot::arcos::SonarReading> sonars;  // carried by every SIP
 
   explicit Rig(MotorOptions o = {}) : options(o) {
     loop = std::make_unique<MotorLoop>(*c.pioneer, commands, odometry, options);
@@ -58,6 +61,7 @@ struct Rig {
   void sip() {
     auto s = test::sample_sip();
     s.stall_bumpers_lo = stall_lo, s.stall_bumpers_hi = stall_hi;
+    s.sonars = sonars;
     c.robot.send(robot::arcos::build_sip(s));
   }
   void sip(uint8_t lo, uint8_t hi) {
@@ -65,10 +69,22 @@ struct Rig {
     sip();
   }
   // The first VEL sent at or after `after` with this value, or -1.
-  int64_t first_vel(int value, int64_t after = 0) const {
+  int64_t first_vel(int value, int64_t after = 0) const { return first(11, value, after); }
+  int64_t first(int number, int value, int64_t after) const {
     for (const auto& [t, cmd] : sent)
-      if (t >= after && cmd.number == 11 && cmd.value == value) return t;
+      if (t >= after && cmd.number == number && cmd.value == value) return t;
     return -1;
+  }
+  // The last VEL sent, or -99999.
+  int last_vel() const {
+    for (auto it = sent.rbegin(); it != sent.rend(); ++it)
+      if (it->second.number == 11) return it->second.value;
+    return -99999;
+  }
+  // Every transducer of both rings without an echo (5000 mm), then `n` at `mm`.
+  void sonar_echo(int n = -1, uint16_t mm = 5000) {
+    sonars.clear();
+    for (uint8_t i = 0; i < 16; ++i) sonars.push_back({i, i == n ? mm : uint16_t(5000)});
   }
 };
 
@@ -185,6 +201,85 @@ TEST(MotorLoop, StallStopsAndBumpersOnlyWhenTheRobotHasThem) {
   bump.sip(0x00, 0x02);  // front bumper segment 1
   bump.run_until(bump.now() + 10 * kMs, kMs);
   EXPECT_EQ(bump.loop->stop_reason(), StopReason::Bumper);
+}
+
+// The sonar guard (sonar_stop_m 0.4 m, decel 0.5 m/s^2): an echo from sonar 3 (166, 27 mm, 10 degrees)
+// at 450 mm is 0.372 m ahead of the front edge (the nearest point of its beam in the corridor): forward
+// motion is held, turning and backing away are not; farther echoes cap the speed so that the robot
+// could still stop at 0.4 m after the sonar's delay.
+TEST(MotorLoop, SonarGuardHoldsTranslationTowardsAnEchoAndLetsItTurn) {
+  MotorOptions o;
+  o.sonar_stop_m = 0.4;
+  Rig rig(o);
+  rig.sonar_echo();
+  rig.sip();
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 30 * kMs, kMs);
+  EXPECT_GE(rig.first_vel(300), 0);
+  EXPECT_EQ(rig.loop->sonar_hold(), SonarHold::None);
+
+  rig.sonar_echo(3, 450);
+  rig.sip();
+  int64_t t = rig.now();
+  rig.post(0.3, deg2rad(30.0), 2);
+  rig.run_until(rig.now() + 30 * kMs, kMs);
+  EXPECT_GE(rig.first_vel(0, t), 0);
+  EXPECT_GE(rig.first(21, 30, t), 0) << "RVEL 30 deg/s: turning stays allowed";
+  EXPECT_EQ(rig.loop->sonar_hold(), SonarHold::Blocked);
+  EXPECT_EQ(rig.loop->sonar_holds(), 1u);
+  EXPECT_EQ(rig.loop->stop_reason(), StopReason::None);
+  EXPECT_EQ(rig.loop->commanded_v(), 0.0);
+
+  t = rig.now();
+  rig.post(-0.2, 0.0, 3);
+  rig.run_until(rig.now() + 30 * kMs, kMs);
+  EXPECT_GE(rig.first_vel(-200, t), 0) << "backing away from it";
+
+  // At 800 mm the beam's edge passes beside the corridor; its nearest sample inside (2.5 degrees apart)
+  // is at 15 degrees: 0.729 m ahead, 0.329 m before the stop line, and v T + v^2 / 2a = 0.329 m.
+  rig.sonar_echo(3, 800);
+  rig.sip();
+  t = rig.now();
+  rig.post(0.5, 0.0, 4);
+  rig.run_until(rig.now() + 30 * kMs, kMs);
+  const double d = 0.166 + 0.8 * std::cos(deg2rad(15.0)) - 0.210 - 0.4, a = 0.5, dt = MotorLoop::kSonarDelayS;
+  const double cap = -a * dt + std::sqrt(a * a * dt * dt + 2 * a * d);
+  EXPECT_NEAR(cap * dt + cap * cap / (2 * a), d, 1e-9);
+  EXPECT_NEAR(rig.last_vel(), cap * 1000, 1.0);
+  EXPECT_LT(rig.last_vel(), 500);
+  EXPECT_EQ(rig.loop->sonar_hold(), SonarHold::Slowed);
+  EXPECT_EQ(rig.loop->sonar_holds(), 1u);
+}
+
+TEST(MotorLoop, SonarGuardHoldsWhenTheEchoesStopComing) {
+  MotorOptions o;
+  o.sonar_stop_m = 0.4;
+  Rig rig(o);
+  rig.sonar_echo();
+  rig.sip();
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 30 * kMs, kMs);
+  EXPECT_GE(rig.first_vel(300), 0);
+  // SIPs without sonar readings from now on (the rings switched off, or a broken transducer).
+  rig.sonars.clear();
+  const int64_t silent = rig.now();
+  for (int i = 0; i < 12; ++i) {
+    rig.post(0.3, 0.0, uint64_t(2 + i));
+    rig.run_until(rig.now() + 100 * kMs, 10 * kMs);
+  }
+  const int64_t held = rig.first_vel(0, silent);
+  ASSERT_GE(held, 0);
+  EXPECT_GE(held - silent, 900 * kMs);  // the last echoes were 1 s old by then (max age 1 s)
+  EXPECT_LE(held - silent, 1100 * kMs);
+  EXPECT_EQ(rig.loop->sonar_hold(), SonarHold::NoEcho);
+  // Without the guard a robot with no sonar drives as before.
+  Rig plain;
+  plain.sonar_echo(3, 100);  // even an echo 0.1 m ahead
+  plain.sip();
+  plain.post(0.3, 0.0);
+  plain.run_until(plain.now() + 30 * kMs, kMs);
+  EXPECT_GE(plain.first_vel(300), 0);
+  EXPECT_EQ(plain.loop->sonar_hold(), SonarHold::None);
 }
 
 TEST(MotorLoop, OdometryIsHandedBack) {

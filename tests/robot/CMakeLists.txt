@@ -9,5 +9,5 @@ add_executable(fake_pioneer fake_pioneer_main.cpp)
 target_link_libraries(fake_pioneer PRIVATE mrnav_fake_pioneer mrnav_warnings)
 set_target_properties(fake_pioneer PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
 
-mrnav_add_test(test_pioneer SOURCES test_stream.cpp test_pioneer.cpp test_driver_reliability.cpp
+mrnav_add_test(test_pioneer SOURCES test_stream.cpp test_pioneer.cpp test_driver_reliability.cpp test_sonar.cpp
                LIBS mrnav_robot mrnav_fake_pioneer LABELS robot)

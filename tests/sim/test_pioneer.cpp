@@ -3,6 +3,7 @@
 // collisions. Every SIP is decoded with the parser that reads the real robot's test vector.
 #include <cmath>
 #include <fstream>
+#include <map>
 
 #include <gtest/gtest.h>
 
@@ -316,6 +317,38 @@ TEST(SimPioneer, CollisionStopsTheRobotAndSetsTheStallBits) {
   b.drive(1000 * kMs);
   EXPECT_FALSE(b.sips.back().left_stall());
   EXPECT_LT(b.server.drive().true_pose().x, p.x - 0.05);
+}
+
+TEST(SimPioneer, SonarRingsEchoTheRoomAfterSonar1) {
+  const Scenario s = parse_scenario("[room]\nx = [-3, 8]\ny = [-3, 3]\n[[box]]\nname = \"crate\"\ncentre = [2.0, 0.0]\n"
+                                    "size = [0.4, 1.0, 0.5]\n",
+                                    "crate.toml");
+  Bench b(s);
+  b.connect();
+  b.advance(500 * kMs);
+  for (const auto& sip : b.sips) EXPECT_TRUE(sip.sonars.empty()) << "off until SONAR 1";
+  b.send(arcos::command_int(arcos::Cmd::Sonar, 1));
+  const size_t from = b.sips.size();
+  b.advance(1000 * kMs);
+  ASSERT_GE(b.sips.size(), from + 3);
+  // Three transducers of each ring per SIP, in ring order: after three SIPs every one has fired.
+  std::map<int, int> range;
+  for (size_t i = from; i < b.sips.size(); ++i) {
+    EXPECT_EQ(b.sips[i].sonars.size(), 6u);
+    for (const auto& r : b.sips[i].sonars) range[r.number] = r.range;
+  }
+  EXPECT_EQ(range.size(), 16u);
+  // Sonar 3 (166, 27 mm, 10 degrees): the crate's face at x = 1.8 m, nearest along the beam's -2.5
+  // degree edge; sonar 0 (69, 136 mm, 90 degrees): the wall at y = 3 m straight out; sonar 11 (-255,
+  // -27 mm, -170 degrees): the wall at x = -3 m, nearest along its -182.5 degree edge.
+  EXPECT_NEAR(range[3], (1.8 - 0.166) / std::cos(2.5 * M_PI / 180) * 1000, 1.0);
+  EXPECT_NEAR(range[0], (3.0 - 0.136) * 1000, 1.0);
+  EXPECT_NEAR(range[11], (3.0 - 0.255) / std::cos(2.5 * M_PI / 180) * 1000, 1.0);
+  b.send(arcos::command_int(arcos::Cmd::Sonar, 0));
+  const size_t off = b.sips.size();
+  b.advance(300 * kMs);
+  ASSERT_GT(b.sips.size(), off + 1);
+  EXPECT_TRUE(b.sips.back().sonars.empty());
 }
 
 TEST(SimPioneer, OdometryNoiseAndSlipAreDeterministic) {

@@ -35,6 +35,9 @@ struct DaemonConfig {
     std::string drive = "vel-rvel";     // vel-rvel | vel2
     bool enable_motors = true;
     bool sonar = false;
+    double sonar_stop_m = 0.0;          // the motor thread's sonar guard (0: off; needs sonar)
+    double sonar_margin_m = 0.05;
+    int sonar_max_age_ms = 1000;
     bool has_bumpers = false;
     bool stop_on_stall = true;
     double max_speed_mps = 0.5;

@@ -41,7 +41,20 @@ struct MotorOptions {
   double max_w_radps = 1.0;
   bool stop_on_stall = true;
   bool has_bumpers = false;
+  // Sonar guard (0: off; needs the robot's sonar on). Translation towards an echo nearer than
+  // sonar_stop_m to the body's front or rear edge (in its corridor, sonar_margin_m wider either side)
+  // is held; before that the speed is capped so that the robot, after a sonar cycle's delay
+  // (kSonarDelayS), can still stop there at sonar_decel_mps2. Rotation stays allowed. Every transducer
+  // that faces the way of travel must have echoed within sonar_max_age_ns, else that way is held too.
+  double sonar_stop_m = 0.0;
+  double sonar_margin_m = 0.05;
+  double sonar_decel_mps2 = 0.5;
+  int64_t sonar_max_age_ns = 1'000'000'000;
 };
+
+// What the sonar guard does to the commanded translation.
+enum class SonarHold : uint8_t { None, Slowed, Blocked, NoEcho };
+const char* to_string(SonarHold h);
 
 enum class StopReason : uint8_t { None, NoCommand, Stale, PipelineFault, Stall, Bumper, Shutdown };
 const char* to_string(StopReason r);
@@ -75,6 +88,13 @@ class MotorLoop {
   double commanded_v() const { return target_v_; }
   double commanded_w() const { return target_w_; }
   uint64_t stops() const { return stops_; }
+  // The sonar guard's state at the last step with a translation command, and how often it began to
+  // hold (Blocked or NoEcho).
+  SonarHold sonar_hold() const { return sonar_hold_; }
+  uint64_t sonar_holds() const { return sonar_holds_; }
+  // Delay from an obstacle's appearance to the speed cap that reacts to it: a ring's eight transducers
+  // at about 40 ms each, and the SIP that carries the echo.
+  static constexpr double kSonarDelayS = 0.4;
 
  private:
   robot::Pioneer& robot_;
@@ -92,6 +112,10 @@ class MotorLoop {
   double target_v_ = 0.0, target_w_ = 0.0;
   std::string link_failure_;
   uint64_t stops_ = 0;
+  SonarHold sonar_hold_ = SonarHold::None;
+  uint64_t sonar_holds_ = 0;
+
+  double sonar_guard(double v, const robot::RobotState& state, int64_t now_ns);
 };
 
 // The motor thread: runs a MotorLoop on a real clock until asked to stop or the link is lost, then stops

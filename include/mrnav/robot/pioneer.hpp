@@ -24,6 +24,7 @@
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/core/time.hpp"
 #include "mrnav/robot/arcos.hpp"
+#include "mrnav/robot/sonar.hpp"
 #include "mrnav/robot/stream.hpp"
 
 namespace mrnav::robot {
@@ -66,6 +67,8 @@ struct RobotState {
   uint8_t front_bumpers = 0;  // bits of the front bumper segments (only meaningful on robots that have them)
   uint8_t rear_bumpers = 0;
   uint16_t flags = 0;
+  // The newest echo of each sonar transducer (by its number), with the time its SIP arrived.
+  SonarEchoes sonar{};
 };
 
 enum class ConnectState { Idle, Syncing, Draining, Opening, Connected, Failed };

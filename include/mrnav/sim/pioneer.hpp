@@ -7,7 +7,10 @@
 //    "Pioneer" and subclass), then OPEN starts the SIP stream (one standard SIP every sip_period of
 //    simulated time, positions wrapped to 15 bits), motors disabled until ENABLE 1;
 //  - obeys VEL, RVEL, ROTATE, VEL2, MOVE, HEAD, DHEAD, STOP, ESTOP, SETA, SETV, SETRA, SETRV, SETO,
-//    ENABLE, PULSE, CLOSE, RESET (SONAR, BUMPSTALL and HOSTBAUD are accepted and change nothing);
+//    ENABLE, PULSE, CLOSE, RESET, SONAR (BUMPSTALL and HOSTBAUD are accepted and change nothing);
+//  - with SONAR 1 (off until then) fires the P3-DX's two sonar rings, three transducers of each per SIP
+//    in ring order, each echo the nearest wall or box within its beam (5 rays over +-12.5 degrees from
+//    the true pose; 5000 mm when nothing is within 5 m), carried in the SIP's sonar readings;
 //  - halts the robot when no valid packet came for `watchdog` seconds and resumes the old setpoint when
 //    traffic returns;
 //  - drives the DiffDrive body (accelerations, odometry noise and slip, collisions: stall bits set).
@@ -94,6 +97,8 @@ class PioneerServer {
   int64_t watchdog_ns_, sip_period_ns_;
   int sync_ = 0;  // handshake step reached: 0 none, 1 after SYNC0, 2 after SYNC1, 3 after SYNC2
   bool open_ = false, motors_ = false, halted_ = false;
+  bool sonar_ = false;
+  int sonar_next_[2] = {0, 8};  // the next transducer of each ring to fire
   bool stalled_since_sip_ = false;
 
   TransMode trans_mode_ = TransMode::Velocity;

@@ -24,6 +24,9 @@ class CollisionWorld {
   CollisionWorld(const Scenario& scenario, Footprint footprint = {});
   // The name of what the robot would touch at `pose` ("wall", a box name), or empty when free.
   std::string collision(const Pose2& pose) const;
+  // Distance from `origin` along the unit vector `dir` (floor plane, world frame) to the first wall or
+  // box it meets, at most max_m (0 from inside a box).
+  double ray(const Eigen::Vector2d& origin, const Eigen::Vector2d& dir, double max_m) const;
   const Footprint& footprint() const { return footprint_; }
 
  private:
