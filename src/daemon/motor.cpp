@@ -97,7 +97,7 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
     w = std::clamp(std::isfinite(command_.w_radps) ? command_.w_radps : 0.0, -options_.max_w_radps, options_.max_w_radps);
   }
   // The sonar guard: only while translating (a stop or a turn in place keeps its last state).
-  if (options_.sonar_stop_m > 0.0 && v != 0.0) v = sonar_guard(v, state, now_ns);
+  if (options_.sonar_stop_m > 0.0 && v != 0.0) v = sonar_guard(v, w, state, now_ns);
   const bool held = sonar_hold_ == SonarHold::Blocked || sonar_hold_ == SonarHold::NoEcho;
   target_v_ = v, target_w_ = w;
 
@@ -124,23 +124,25 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
   return {true, std::max(next, now_ns)};
 }
 
-double MotorLoop::sonar_guard(double v, const robot::RobotState& state, int64_t now_ns) {
+double MotorLoop::sonar_guard(double v, double w, const robot::RobotState& state, int64_t now_ns) {
   const int dir = v > 0.0 ? 1 : -1;
   const char* way = dir > 0 ? "forward" : "backward";
   const robot::Chassis& chassis = robot::chassis_for_subclass(robot_.params().subclass);
   const robot::SonarClearance c =
-      robot::sonar_clearance(state.sonar, chassis, dir, options_.sonar_margin_m, now_ns, options_.sonar_max_age_ns);
-  double cap = 0.0;
-  if (c.stale < 0) {
+      robot::sonar_clearance(state.sonar, chassis, dir, w / v, options_.sonar_margin_m, now_ns,
+                             options_.sonar_max_age_ns);
+  double cap = std::abs(v);
+  SonarHold hold = SonarHold::None;
+  if (c.stale >= 0) {
+    hold = SonarHold::NoEcho, cap = 0.0;
+  } else if (std::isfinite(c.free_m)) {
     // v T + v^2 / (2 a) = d: the speed from which the robot stops within d after the delay T.
     const double a = std::max(options_.sonar_decel_mps2, 0.05), t = kSonarDelayS;
     const double d = std::max(c.free_m - options_.sonar_stop_m, 0.0);
-    cap = std::isfinite(d) ? -a * t + std::sqrt(a * a * t * t + 2.0 * a * d) : std::abs(v);
+    cap = -a * t + std::sqrt(a * a * t * t + 2.0 * a * d);
+    if (cap < 0.01) hold = SonarHold::Blocked, cap = 0.0;  // under 1 cm/s (ARCOS's unit is 1 mm/s): hold
+    else if (cap < std::abs(v)) hold = SonarHold::Slowed;
   }
-  SonarHold hold = SonarHold::None;
-  if (c.stale >= 0) hold = SonarHold::NoEcho;
-  else if (cap < 0.01) hold = SonarHold::Blocked, cap = 0.0;  // under 1 cm/s: ARCOS's unit; hold
-  else if (cap < std::abs(v)) hold = SonarHold::Slowed;
   const bool was_held = sonar_hold_ == SonarHold::Blocked || sonar_hold_ == SonarHold::NoEcho;
   if (hold != sonar_hold_) {
     if (hold == SonarHold::NoEcho) {

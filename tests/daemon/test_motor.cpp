@@ -217,21 +217,29 @@ TEST(MotorLoop, SonarGuardHoldsTranslationTowardsAnEchoAndLetsItTurn) {
   rig.run_until(rig.now() + 30 * kMs, kMs);
   EXPECT_GE(rig.first_vel(300), 0);
   EXPECT_EQ(rig.loop->sonar_hold(), SonarHold::None);
+  rig.post(0.005, 0.0, 20);  // a creep with nothing in sight is not held either
+  rig.run_until(rig.now() + 30 * kMs, kMs);
+  EXPECT_EQ(rig.loop->sonar_hold(), SonarHold::None);
+  EXPECT_EQ(rig.last_vel(), 5);
 
   rig.sonar_echo(3, 450);
   rig.sip();
   int64_t t = rig.now();
-  rig.post(0.3, deg2rad(30.0), 2);
+  rig.post(0.3, deg2rad(10.0), 2);  // a gentle arc (1.7 m radius) still meets it
   rig.run_until(rig.now() + 30 * kMs, kMs);
   EXPECT_GE(rig.first_vel(0, t), 0);
-  EXPECT_GE(rig.first(21, 30, t), 0) << "RVEL 30 deg/s: turning stays allowed";
+  EXPECT_GE(rig.first(21, 10, t), 0) << "RVEL 10 deg/s: the turn goes on";
   EXPECT_EQ(rig.loop->sonar_hold(), SonarHold::Blocked);
   EXPECT_EQ(rig.loop->sonar_holds(), 1u);
   EXPECT_EQ(rig.loop->stop_reason(), StopReason::None);
   EXPECT_EQ(rig.loop->commanded_v(), 0.0);
+  t = rig.now();
+  rig.post(0.0, deg2rad(30.0), 3);
+  rig.run_until(rig.now() + 30 * kMs, kMs);
+  EXPECT_GE(rig.first(21, 30, t), 0) << "turning in place is never held";
 
   t = rig.now();
-  rig.post(-0.2, 0.0, 3);
+  rig.post(-0.2, 0.0, 4);
   rig.run_until(rig.now() + 30 * kMs, kMs);
   EXPECT_GE(rig.first_vel(-200, t), 0) << "backing away from it";
 
@@ -240,7 +248,7 @@ TEST(MotorLoop, SonarGuardHoldsTranslationTowardsAnEchoAndLetsItTurn) {
   rig.sonar_echo(3, 800);
   rig.sip();
   t = rig.now();
-  rig.post(0.5, 0.0, 4);
+  rig.post(0.5, 0.0, 5);
   rig.run_until(rig.now() + 30 * kMs, kMs);
   const double d = 0.166 + 0.8 * std::cos(deg2rad(15.0)) - 0.210 - 0.4, a = 0.5, dt = MotorLoop::kSonarDelayS;
   const double cap = -a * dt + std::sqrt(a * a * dt * dt + 2 * a * d);

@@ -42,8 +42,8 @@ struct MotorOptions {
   bool stop_on_stall = true;
   bool has_bumpers = false;
   // Sonar guard (0: off; needs the robot's sonar on). Translation towards an echo nearer than
-  // sonar_stop_m to the body's front or rear edge (in its corridor, sonar_margin_m wider either side)
-  // is held; before that the speed is capped so that the robot, after a sonar cycle's delay
+  // sonar_stop_m to the body's front or rear edge (in its corridor, sonar_margin_m wider either side,
+  // bent with the arc that w / v drives) is held; before that the speed is capped so that the robot, after a sonar cycle's delay
   // (kSonarDelayS), can still stop there at sonar_decel_mps2. Rotation stays allowed. Every transducer
   // that faces the way of travel must have echoed within sonar_max_age_ns, else that way is held too.
   double sonar_stop_m = 0.0;
@@ -115,7 +115,8 @@ class MotorLoop {
   SonarHold sonar_hold_ = SonarHold::None;
   uint64_t sonar_holds_ = 0;
 
-  double sonar_guard(double v, const robot::RobotState& state, int64_t now_ns);
+  // The translation v (m/s) the guard lets through while turning at w (rad/s).
+  double sonar_guard(double v, double w, const robot::RobotState& state, int64_t now_ns);
 };
 
 // The motor thread: runs a MotorLoop on a real clock until asked to stop or the link is lost, then stops

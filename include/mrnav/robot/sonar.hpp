@@ -43,11 +43,15 @@ struct SonarClearance {
 };
 
 // The free distance from the body's front edge (direction +1) or rear edge (-1) along its axis, to the
-// nearest echo in the corridor the body sweeps, widened by margin_m on either side. An echo may come
-// from anywhere on its arc within the beam's half-angle of the disc's axis (sampled every 2.5 degrees),
-// so the distance errs short. Transducers count when their disc faces that way (within 80 degrees of
-// the direction: the side-looking ones do not); each of them must have an echo at most max_age_ns old.
-SonarClearance sonar_clearance(const SonarEchoes& echoes, const Chassis& chassis, int direction, double margin_m,
-                               int64_t now_ns, int64_t max_age_ns);
+// nearest echo in the corridor the body sweeps, widened by margin_m on either side. On an arc
+// (curvature = w / v, 1/m, robot frame; under 1/50 m: straight) the swept region is the band of radii
+// about the centre of rotation from R - half to the outer front corner, R = 1 / curvature, and the
+// distance is the centre's arc length to the echo's radial line less the edge (an echo beside the
+// body's front counts as in the way). An echo may come from anywhere on its beam, within the
+// half-angle of the disc's axis (sampled every 2.5 degrees), so the distance errs short. An echo inside
+// the body's outline is touching (0); one beside or behind the body on a straight drive is passed by. Transducers count when their disc faces that way (within 80 degrees of the direction:
+// the side-looking ones do not); each of them must have an echo at most max_age_ns old.
+SonarClearance sonar_clearance(const SonarEchoes& echoes, const Chassis& chassis, int direction, double curvature,
+                               double margin_m, int64_t now_ns, int64_t max_age_ns);
 
 }  // namespace mrnav::robot
