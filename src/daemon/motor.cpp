@@ -29,16 +29,6 @@ const char* to_string(StopReason r) {
   return "?";
 }
 
-const char* to_string(SonarHold h) {
-  switch (h) {
-    case SonarHold::None: return "clear";
-    case SonarHold::Slowed: return "slowed";
-    case SonarHold::Blocked: return "blocked";
-    case SonarHold::NoEcho: return "no fresh echo";
-  }
-  return "?";
-}
-
 MotorLoop::MotorLoop(robot::Pioneer& robot, Latest<MotorCommand>& commands, Latest<robot::RobotState>& odometry,
                      const MotorOptions& options, Profile* profile)
     : robot_(robot), commands_(commands), odometry_(odometry), options_(options), profile_(profile) {}
@@ -98,13 +88,12 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
   }
   // The sonar guard: only while translating (a stop or a turn in place keeps its last state).
   if (options_.sonar_stop_m > 0.0 && v != 0.0) v = sonar_guard(v, w, state, now_ns);
-  const bool held = sonar_hold_ == SonarHold::Blocked || sonar_hold_ == SonarHold::NoEcho;
   target_v_ = v, target_w_ = w;
 
   const auto units = robot_.velocity_units(v, w);
   const auto& sent = robot_.last_velocity();
   const bool changed = !sent.valid || units.first != sent.a || units.second != sent.b;
-  const bool stopping = reason != StopReason::None || (held && v == 0.0);
+  const bool stopping = reason != StopReason::None || (holds(sonar_hold_) && v == 0.0);
   int64_t next = now_ns + 100'000'000;
   if (changed) {
     if (stopping || now_ns - sent.t_ns >= options_.min_interval_ns) robot_.send_velocity(v, w, now_ns);
@@ -143,7 +132,7 @@ double MotorLoop::sonar_guard(double v, double w, const robot::RobotState& state
     if (cap < 0.01) hold = SonarHold::Blocked, cap = 0.0;  // under 1 cm/s (ARCOS's unit is 1 mm/s): hold
     else if (cap < std::abs(v)) hold = SonarHold::Slowed;
   }
-  const bool was_held = sonar_hold_ == SonarHold::Blocked || sonar_hold_ == SonarHold::NoEcho;
+  const bool was_held = holds(sonar_hold_);
   if (hold != sonar_hold_) {
     if (hold == SonarHold::NoEcho) {
       const robot::SonarEcho& e = state.sonar[size_t(c.stale)];
@@ -158,7 +147,7 @@ double MotorLoop::sonar_guard(double v, double w, const robot::RobotState& state
     } else if (was_held) {
       spdlog::info("motor: sonar: {} motion free again ({:.2f} m)", way, c.free_m);
     }
-    if ((hold == SonarHold::Blocked || hold == SonarHold::NoEcho) && !was_held) ++sonar_holds_;
+    if (holds(hold) && !was_held) ++sonar_holds_;
     sonar_hold_ = hold;
   }
   return dir * std::min(std::abs(v), cap);

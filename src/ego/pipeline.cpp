@@ -137,6 +137,8 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push_pair(const ImageF* fram
   const int stride = params_.depth_stride;
   if (extras.flow && (extras.flow_u || extras.flow_v))
     return std::unexpected(gpu::GpuError{"ego pipeline: a pair's flow is a CPU field or device buffers, not both"});
+  if (!extras.flow_u != !extras.flow_v)
+    return std::unexpected(gpu::GpuError{"ego pipeline: a pair's device flow needs both its u and v buffers"});
   PairResult res;
   const int next = frames_ == 0 ? current_ : 1 - current_;
   int64_t t0 = monotonic_ns();

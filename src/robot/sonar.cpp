@@ -1,6 +1,7 @@
 #include "mrnav/robot/sonar.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <limits>
 
@@ -8,37 +9,10 @@
 
 namespace mrnav::robot {
 
-namespace {
-
-constexpr SonarUnit unit(double x_mm, double y_mm, double heading_deg) {
-  return {x_mm * 1e-3, y_mm * 1e-3, heading_deg * kPi / 180.0};
-}
-
-constexpr Chassis kP3dx{"p3dx",
-                        0.210,
-                        0.301,
-                        0.2125,
-                        {unit(69, 136, 90), unit(114, 119, 50), unit(148, 78, 30), unit(166, 27, 10),
-                         unit(166, -27, -10), unit(148, -78, -30), unit(114, -119, -50), unit(69, -136, -90),
-                         unit(-157, -136, -90), unit(-203, -119, -130), unit(-237, -78, -150),
-                         unit(-255, -27, -170), unit(-255, 27, 170), unit(-237, 78, 150), unit(-203, 119, 130),
-                         unit(-157, 136, 90)}};
-
-constexpr Chassis kP3at{"p3at",
-                        0.313,
-                        0.313,
-                        0.2525,
-                        {unit(147, 136, 90), unit(193, 119, 50), unit(227, 79, 30), unit(245, 27, 10),
-                         unit(245, -27, -10), unit(227, -79, -30), unit(193, -119, -50), unit(147, -136, -90),
-                         unit(-144, -136, -90), unit(-189, -119, -130), unit(-223, -79, -150),
-                         unit(-241, -27, -170), unit(-241, 27, 170), unit(-223, 79, 150), unit(-189, 119, 130),
-                         unit(-144, 136, 90)}};
-
-}  // namespace
-
 const Chassis& chassis_for_subclass(std::string_view subclass) {
-  const bool at = subclass.size() >= 4 && (subclass[0] == 'p' || subclass[0] == 'P') && subclass[1] == '3' &&
-                  (subclass[2] == 'a' || subclass[2] == 'A') && (subclass[3] == 't' || subclass[3] == 'T');
+  auto lower = [](char ch) { return static_cast<char>(std::tolower(static_cast<unsigned char>(ch))); };
+  const bool at = subclass.size() >= 4 && lower(subclass[0]) == 'p' && subclass[1] == '3' &&
+                  lower(subclass[2]) == 'a' && lower(subclass[3]) == 't';
   return at ? kP3at : kP3dx;
 }
 

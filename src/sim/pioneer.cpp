@@ -288,7 +288,7 @@ void PioneerServer::send_sip() {
   s.compass = 0;
   s.sonars.clear();
   if (sonar_) {
-    const robot::Chassis& body = robot::chassis_for_subclass("p3dx");
+    const robot::Chassis& body = robot::kP3dx;  // the body CollisionWorld moves
     const Pose2& pose = drive_.true_pose();
     constexpr int kPerSip = 3;
     for (int ring = 0; ring < 2; ++ring)

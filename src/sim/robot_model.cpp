@@ -1,9 +1,8 @@
 #include "mrnav/sim/robot_model.hpp"
 
-#include <tuple>
-
 #include <algorithm>
 #include <cmath>
+#include <tuple>
 
 namespace mrnav::sim {
 

@@ -81,12 +81,27 @@ struct Rig {
       if (it->second.number == 11) return it->second.value;
     return -99999;
   }
+  // With nothing in sight (every transducer at 5000 mm), a command of 0.3 m/s goes out as it is.
+  void drive_in_the_clear() {
+    sonar_echo();
+    sip();
+    post(0.3, 0.0);
+    run_until(now() + 30 * kMs, kMs);
+    EXPECT_GE(first_vel(300), 0);
+  }
   // Every transducer of both rings without an echo (5000 mm), then `n` at `mm`.
   void sonar_echo(int n = -1, uint16_t mm = 5000) {
     sonars.clear();
     for (uint8_t i = 0; i < 16; ++i) sonars.push_back({i, i == n ? mm : uint16_t(5000)});
   }
 };
+
+// The sonar guard's options in these tests: stop 0.4 m from the body (decel 0.5 m/s^2, max age 1 s).
+MotorOptions guarded() {
+  MotorOptions o;
+  o.sonar_stop_m = 0.4;
+  return o;
+}
 
 TEST(MotorLoop, PulsesKeepTheWatchdogFedWhileNoCommandComes) {
   Rig rig;
@@ -208,14 +223,8 @@ TEST(MotorLoop, StallStopsAndBumpersOnlyWhenTheRobotHasThem) {
 // motion is held, turning and backing away are not; farther echoes cap the speed so that the robot
 // could still stop at 0.4 m after the sonar's delay.
 TEST(MotorLoop, SonarGuardHoldsTranslationTowardsAnEchoAndLetsItTurn) {
-  MotorOptions o;
-  o.sonar_stop_m = 0.4;
-  Rig rig(o);
-  rig.sonar_echo();
-  rig.sip();
-  rig.post(0.3, 0.0);
-  rig.run_until(rig.now() + 30 * kMs, kMs);
-  EXPECT_GE(rig.first_vel(300), 0);
+  Rig rig(guarded());
+  rig.drive_in_the_clear();
   EXPECT_EQ(rig.loop->sonar_hold(), SonarHold::None);
   rig.post(0.005, 0.0, 20);  // a creep with nothing in sight is not held either
   rig.run_until(rig.now() + 30 * kMs, kMs);
@@ -260,14 +269,8 @@ TEST(MotorLoop, SonarGuardHoldsTranslationTowardsAnEchoAndLetsItTurn) {
 }
 
 TEST(MotorLoop, SonarGuardHoldsWhenTheEchoesStopComing) {
-  MotorOptions o;
-  o.sonar_stop_m = 0.4;
-  Rig rig(o);
-  rig.sonar_echo();
-  rig.sip();
-  rig.post(0.3, 0.0);
-  rig.run_until(rig.now() + 30 * kMs, kMs);
-  EXPECT_GE(rig.first_vel(300), 0);
+  Rig rig(guarded());
+  rig.drive_in_the_clear();
   // SIPs without sonar readings from now on (the rings switched off, or a broken transducer).
   rig.sonars.clear();
   const int64_t silent = rig.now();

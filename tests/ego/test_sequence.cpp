@@ -236,6 +236,12 @@ TEST(EgoSequence, FlowInDeviceBuffersGivesWhatTheCpuFieldGives) {
     EXPECT_LT(rotation_error_deg(y.motion.rotation, arc.motion(i - 1).rotation), 0.1);
   }
   EXPECT_EQ(pairs, arc.frames() - 1);
+  // A device flow comes as both buffers.
+  PairExtras half;
+  half.flow_u = &u;
+  auto no_v = device.push(half);
+  ASSERT_FALSE(no_v);
+  EXPECT_NE(no_v.error().what.find("needs both its u and v"), std::string::npos) << no_v.error().what;
   // Without the gradient estimate, a pair must bring its flow.
   auto no_flow = device.push(PairExtras{});
   ASSERT_FALSE(no_flow);

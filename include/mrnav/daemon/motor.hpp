@@ -54,7 +54,8 @@ struct MotorOptions {
 
 // What the sonar guard does to the commanded translation.
 enum class SonarHold : uint8_t { None, Slowed, Blocked, NoEcho };
-const char* to_string(SonarHold h);
+// Blocked or NoEcho: no translation that way.
+constexpr bool holds(SonarHold h) { return h == SonarHold::Blocked || h == SonarHold::NoEcho; }
 
 enum class StopReason : uint8_t { None, NoCommand, Stale, PipelineFault, Stall, Bumper, Shutdown };
 const char* to_string(StopReason r);

@@ -23,6 +23,34 @@ struct Chassis {
   double front, rear, half_width;   // m from the centre of rotation
   std::array<SonarUnit, 16> sonars;  // front ring 0-7 (left to right), rear ring 8-15 (right to left)
 };
+namespace detail {
+constexpr SonarUnit unit(double x_mm, double y_mm, double heading_deg) {
+  return {x_mm * 1e-3, y_mm * 1e-3, heading_deg * std::numbers::pi / 180.0};
+}
+}  // namespace detail
+
+inline constexpr Chassis kP3dx{
+    "p3dx",
+    0.210,
+    0.301,
+    0.2125,
+    {detail::unit(69, 136, 90), detail::unit(114, 119, 50), detail::unit(148, 78, 30), detail::unit(166, 27, 10),
+     detail::unit(166, -27, -10), detail::unit(148, -78, -30), detail::unit(114, -119, -50),
+     detail::unit(69, -136, -90), detail::unit(-157, -136, -90), detail::unit(-203, -119, -130),
+     detail::unit(-237, -78, -150), detail::unit(-255, -27, -170), detail::unit(-255, 27, 170),
+     detail::unit(-237, 78, 150), detail::unit(-203, 119, 130), detail::unit(-157, 136, 90)}};
+
+inline constexpr Chassis kP3at{
+    "p3at",
+    0.313,
+    0.313,
+    0.2525,
+    {detail::unit(147, 136, 90), detail::unit(193, 119, 50), detail::unit(227, 79, 30), detail::unit(245, 27, 10),
+     detail::unit(245, -27, -10), detail::unit(227, -79, -30), detail::unit(193, -119, -50),
+     detail::unit(147, -136, -90), detail::unit(-144, -136, -90), detail::unit(-189, -119, -130),
+     detail::unit(-223, -79, -150), detail::unit(-241, -27, -170), detail::unit(-241, 27, 170),
+     detail::unit(-223, 79, 150), detail::unit(-189, 119, 130), detail::unit(-144, 136, 90)}};
+
 // The P3-AT for subclasses that start with "p3at", else the P3-DX.
 const Chassis& chassis_for_subclass(std::string_view subclass);
 

@@ -8,14 +8,15 @@
 #include <vector>
 
 #include "mrnav/core/geometry.hpp"
+#include "mrnav/robot/sonar.hpp"
 #include "mrnav/sim/scenario.hpp"
 
 namespace mrnav::sim {
 
-// The Pioneer 3-DX footprint (ARIA p3dx-sh.p: RobotLengthFront 210 mm, RobotLengthRear 301 mm,
-// RobotWidth 425 mm), in the robot frame (x forward, y left).
+// The Pioneer 3-DX footprint (ARIA p3dx.p: RobotLengthFront 210 mm, RobotLengthRear 301 mm,
+// RobotWidth 425 mm; robot::kP3dx), in the robot frame (x forward, y left).
 struct Footprint {
-  double front = 0.210, rear = 0.301, half_width = 0.2125;
+  double front = robot::kP3dx.front, rear = robot::kP3dx.rear, half_width = robot::kP3dx.half_width;
 };
 
 // The floor-plan obstacles: the room's walls and every box or panel lower than the robot's top.
