@@ -1,3 +1,3 @@
 mrnav_add_library(mrnav_gpu
-  SOURCES context.cpp buffer.cpp kernel.cpp commands.cpp frame_ring.cpp
+  SOURCES context.cpp buffer.cpp kernel.cpp commands.cpp frame_ring.cpp pipeline_cache.cpp
   PUBLIC mrnav_core mrnav_shaders Vulkan::Vulkan)

@@ -5,6 +5,8 @@
 #include <cctype>
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <iterator>
 
 #include <fmt/core.h>
 #include <spdlog/spdlog.h>
@@ -234,6 +236,25 @@ Context::Context(const ContextOptions& options) {
   oneshot_descriptors_ = vk::raii::DescriptorPool(
       device_, {.maxSets = 512, .poolSizeCount = uint32_t(sizes.size()), .pPoolSizes = sizes.data()});
 
+  cache_file_ = pipeline_cache_dir();
+  std::vector<uint8_t> cached;
+  if (!cache_file_.empty()) {
+    cache_file_ = gpu::pipeline_cache_file(cache_file_, props);
+    std::ifstream in(cache_file_, std::ios::binary);
+    if (!in) {
+      cache_load_ = CacheLoad::Missing;
+    } else {
+      cached.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+      cache_load_ = check_pipeline_cache(cached, props);
+      if (cache_load_ != CacheLoad::Loaded) {
+        spdlog::warn("pipeline cache {}: {}", cache_file_.string(), to_string(cache_load_));
+        cached.clear();
+      }
+    }
+  }
+  pipeline_cache_ = vk::raii::PipelineCache(device_, {.initialDataSize = cached.size(), .pInitialData = cached.data()});
+  cache_saved_bytes_ = cached.size();
+
   // Unified memory: a device-local type that is also host-visible and coherent, on a device where it is
   // the normal case (CPU or integrated). On discrete GPUs device buffers stay in plain VRAM.
   // MRNAV_UNIFIED_MEMORY=0 takes the discrete path anywhere (unmapped device buffers, staging copies):
@@ -259,6 +280,20 @@ Context::Context(const ContextOptions& options) {
 
 Context::~Context() {
   if (*device_) device_.waitIdle();
+  save_pipeline_cache();
+}
+
+void Context::save_pipeline_cache() {
+  if (cache_file_.empty() || !*pipeline_cache_) return;
+  std::lock_guard lock(cache_mutex_);
+  const std::vector<uint8_t> data = pipeline_cache_.getData();
+  if (data.size() == cache_saved_bytes_) return;  // nothing was added
+  try {
+    write_pipeline_cache(cache_file_, data);
+    cache_saved_bytes_ = data.size();
+  } catch (const std::exception& e) {
+    spdlog::warn("{} (the next start compiles its kernels again)", e.what());
+  }
 }
 
 uint32_t Context::memory_type(uint32_t type_bits, vk::MemoryPropertyFlags want, vk::MemoryPropertyFlags prefer) const {
@@ -274,6 +309,7 @@ Result<> Context::submit(const vk::SubmitInfo& info, vk::Fence fence) {
   std::lock_guard lock(queue_mutex_);
   const auto* d = device_.getDispatcher();
   MRNAV_VK_CHECK(d->vkQueueSubmit(*queue_, 1, reinterpret_cast<const VkSubmitInfo*>(&info), static_cast<VkFence>(fence)));
+  submissions_.fetch_add(1, std::memory_order_relaxed);
   return {};
 }
 
@@ -300,6 +336,7 @@ void Context::submit_and_wait(const std::function<void(CommandList&)>& record) {
   vk::CommandBuffer handle = *cb;
   vk::SubmitInfo info{.commandBufferCount = 1, .pCommandBuffers = &handle};
   if (auto r = submit(info, *fence); !r) throw Error(r.error().what);
+  note_host_wait();
   if (device_.waitForFences({*fence}, VK_TRUE, 30'000'000'000ull) != vk::Result::eSuccess)
     throw Error(fmt::format("GPU work did not finish within 30 s on {}", device_name_));
 }

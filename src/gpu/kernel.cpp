@@ -1,5 +1,10 @@
 #include "mrnav/gpu/kernel.hpp"
 
+#include <atomic>
+#include <exception>
+#include <mutex>
+#include <thread>
+
 #include <fmt/core.h>
 
 #include "mrnav/core/error.hpp"
@@ -135,7 +140,31 @@ Kernel::Kernel(const Context& ctx, const KernelDesc& desc)
   vk::ComputePipelineCreateInfo info{
       .stage = {.stage = vk::ShaderStageFlagBits::eCompute, .module = *module_, .pName = "main", .pSpecializationInfo = &spec},
       .layout = *layout_};
-  pipeline_ = vk::raii::Pipeline(ctx.device(), nullptr, info);
+  pipeline_ = vk::raii::Pipeline(ctx.device(), ctx.pipeline_cache(), info);
+}
+
+void build_kernels(const Context& ctx, std::span<KernelJob> jobs, unsigned threads) {
+  if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
+  threads = std::min<unsigned>(threads, unsigned(jobs.size()));
+  std::atomic<size_t> next{0};
+  std::exception_ptr first_error;
+  std::mutex error_mutex;
+  auto work = [&] {
+    for (size_t i; (i = next.fetch_add(1)) < jobs.size();) {
+      try {
+        *jobs[i].target = Kernel(ctx, jobs[i].desc);
+      } catch (...) {
+        std::lock_guard lock(error_mutex);
+        if (!first_error) first_error = std::current_exception();
+      }
+    }
+  };
+  {
+    std::vector<std::jthread> pool;
+    for (unsigned t = 1; t < threads; ++t) pool.emplace_back(work);
+    work();
+  }
+  if (first_error) std::rethrow_exception(first_error);
 }
 
 }  // namespace mrnav::gpu

@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "mrnav/gpu/pipeline_cache.hpp"
 #include "mrnav/gpu/vk.hpp"
 
 namespace mrnav::gpu {
@@ -98,8 +99,22 @@ class Context {
   // $MRNAV_POISON_BUFFERS=1: new mapped buffers are filled with 0xff bytes (for tests; see gpu::Buffer).
   bool poison_buffers() const { return poison_buffers_; }
 
+  // The pipeline cache every Kernel is created through, loaded from disk at start (gpu/pipeline_cache.hpp)
+  // and written back by save_pipeline_cache() and at destruction when kernels were added to it.
+  const vk::raii::PipelineCache& pipeline_cache() const { return pipeline_cache_; }
+  CacheLoad pipeline_cache_load() const { return cache_load_; }
+  const std::filesystem::path& pipeline_cache_file() const { return cache_file_; }
+  // Writes the cache now if it grew since it was loaded or last saved (a daemon calls it after setup, so
+  // that a later crash keeps it). Logs and carries on when the file cannot be written.
+  void save_pipeline_cache();
+
   // Submits recorded command buffers; serialised across threads. Frame path: no throw.
   Result<> submit(const vk::SubmitInfo& info, vk::Fence fence);
+  // Queue submissions and host waits on a fence since the Context was made (the profiler reports them
+  // per frame). FrameRing::wait and submit_and_wait count their waits through note_host_wait().
+  uint64_t submissions() const { return submissions_.load(std::memory_order_relaxed); }
+  uint64_t host_waits() const { return host_waits_.load(std::memory_order_relaxed); }
+  void note_host_wait() { host_waits_.fetch_add(1, std::memory_order_relaxed); }
   // Setup and tests: record, submit, wait. Allocates a command buffer per call; never on the frame path.
   void submit_and_wait(const std::function<void(CommandList&)>& record);
 
@@ -118,6 +133,11 @@ class Context {
   vk::raii::Queue queue_{nullptr};
   vk::raii::CommandPool oneshot_pool_{nullptr};
   vk::raii::DescriptorPool oneshot_descriptors_{nullptr};
+  vk::raii::PipelineCache pipeline_cache_{nullptr};
+  std::filesystem::path cache_file_;
+  CacheLoad cache_load_ = CacheLoad::Off;
+  size_t cache_saved_bytes_ = 0;
+  std::mutex cache_mutex_;  // guards cache_saved_bytes_ (save_pipeline_cache from any thread)
 
   std::mutex queue_mutex_;
   std::mutex oneshot_mutex_;  // guards oneshot_pool_ and oneshot_descriptors_
@@ -136,6 +156,8 @@ class Context {
   double timestamp_period_ns_ = 1.0;
   std::atomic<bool> timing_{true};
   std::atomic<uint64_t> validation_errors_{0};
+  std::atomic<uint64_t> submissions_{0};
+  std::atomic<uint64_t> host_waits_{0};
   std::atomic<uint64_t> validation_warnings_{0};
 };
 
