@@ -107,6 +107,7 @@ Result<> FrameRing::wait(FrameSlot& s, uint64_t timeout_ns) {
   if (!s.in_flight_) return {};
   const auto* d = ctx_.device().getDispatcher();
   const VkFence fence = static_cast<VkFence>(*s.fence_);
+  ctx_.note_host_wait();
   const VkResult r = d->vkWaitForFences(static_cast<VkDevice>(*ctx_.device()), 1, &fence, VK_TRUE, timeout_ns);
   if (r == VK_TIMEOUT)
     return std::unexpected(GpuError{fmt::format("frame {} did not finish within {} ms", s.frame_, timeout_ns / 1'000'000)});

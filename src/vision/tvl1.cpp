@@ -61,45 +61,46 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
     throw Error(fmt::format("TV-L1: {} lacks subgroup arithmetic in compute shaders (subgroup size {})",
                             ctx.device_name(), sub.subgroupSize));
   const bool bicubic = interp == Interp::Bicubic;
+  // Every kernel of the chosen interpolation and median, built side by side (gpu::build_kernels).
+  std::vector<gpu::KernelJob> jobs;
+  auto add = [&](gpu::Kernel& target, ShaderId id, uint32_t buffers, uint32_t push, std::array<uint32_t, 3> local,
+                 std::vector<gpu::SpecValue> spec = {}) {
+    jobs.push_back({&target, KernelDesc{.shader = id, .buffers = buffers, .push_bytes = push, .local_size = local,
+                                        .spec = std::move(spec)}});
+  };
   for (int check = 0; check < 2; ++check)
-    primal_[check] = kernel(ctx, ShaderId::tvl1_primal, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
-  dual_ = kernel(ctx, ShaderId::tvl1_dual, 3, sizeof(Tvl1DualPush), kLocal2d);
+    add(primal_[check], ShaderId::tvl1_primal, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
+  add(dual_, ShaderId::tvl1_dual, 3, sizeof(Tvl1DualPush), kLocal2d);
   for (size_t q = 0; q < kQuadShapes; ++q) {
     for (int check = 0; check < 2; ++check)
-      primal_quad_[q][check] =
-          kernel(ctx, ShaderId::tvl1_primal_quad, 4, sizeof(Tvl1PrimalPush), kQuadLocal[q], {check == 1});
-    dual_quad_[q] = kernel(ctx, ShaderId::tvl1_dual_quad, 3, sizeof(Tvl1DualPush), kQuadLocal[q]);
-    dual_primal_quad_[q] = kernel(ctx, ShaderId::tvl1_dual_primal_quad, 5, sizeof(Tvl1DualPrimalPush), kQuadLocal[q]);
-    gradient_quad_[q] = kernel(ctx, ShaderId::tvl1_gradient_quad, 2, sizeof(SizePush), kQuadLocal[q]);
+      add(primal_quad_[q][check], ShaderId::tvl1_primal_quad, 4, sizeof(Tvl1PrimalPush), kQuadLocal[q], {check == 1});
+    add(dual_quad_[q], ShaderId::tvl1_dual_quad, 3, sizeof(Tvl1DualPush), kQuadLocal[q]);
+    add(dual_primal_quad_[q], ShaderId::tvl1_dual_primal_quad, 5, sizeof(Tvl1DualPrimalPush), kQuadLocal[q]);
+    add(gradient_quad_[q], ShaderId::tvl1_gradient_quad, 2, sizeof(SizePush), kQuadLocal[q]);
   }
-  dual_primal_ = kernel(ctx, ShaderId::tvl1_dual_primal, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
-  warp_ = kernel(ctx, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
-  warp_primal_ =
-      kernel(ctx, ShaderId::tvl1_warp_primal, 5, sizeof(Tvl1PrimalPush), kLocal2d, {bicubic, border_mask});
-  gradient_ = kernel(ctx, ShaderId::tvl1_gradient, 2, sizeof(SizePush), kLocal2d);
-  gate_ = kernel(ctx, ShaderId::tvl1_gate, 3, sizeof(Tvl1GatePush), kLocal1d);
+  add(dual_primal_, ShaderId::tvl1_dual_primal, 5, sizeof(Tvl1DualPrimalPush), kLocal2d);
+  add(warp_, ShaderId::tvl1_warp, 4, sizeof(SizePush), kLocal2d, {bicubic, border_mask});
+  add(warp_primal_, ShaderId::tvl1_warp_primal, 5, sizeof(Tvl1PrimalPush), kLocal2d, {bicubic, border_mask});
+  add(gradient_, ShaderId::tvl1_gradient, 2, sizeof(SizePush), kLocal2d);
+  add(gate_, ShaderId::tvl1_gate, 3, sizeof(Tvl1GatePush), kLocal1d);
   for (int f = 0; f < 2; ++f)
-    minmax_[f] = kernel(ctx, ShaderId::tvl1_minmax, 4, sizeof(Tvl1CountPush), kLocal1d, {f == 1});
+    add(minmax_[f], ShaderId::tvl1_minmax, 4, sizeof(Tvl1CountPush), kLocal1d, {f == 1});
   if (median_radius > 0) {
-    median_ = kernel(ctx, ShaderId::tvl1_median, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
-    median_quad_ =
-        kernel(ctx, ShaderId::tvl1_median_quad, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
-    dual_median_ =
-        kernel(ctx, ShaderId::tvl1_dual_median, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
-    dual_median_quad_ =
-        kernel(ctx, ShaderId::tvl1_dual_median_quad, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
+    add(median_, ShaderId::tvl1_median, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
+    add(median_quad_, ShaderId::tvl1_median_quad, 2, sizeof(SizePush), kLocal2d, {int32_t{median_radius}});
+    add(dual_median_, ShaderId::tvl1_dual_median, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
+    add(dual_median_quad_, ShaderId::tvl1_dual_median_quad, 4, sizeof(Tvl1DualPush), kLocal2d, {int32_t{median_radius}});
   }
-  upsample_u_ = kernel(ctx, ShaderId::tvl1_upsample_flow, 2, sizeof(ResamplePush), kLocal2d, {bicubic});
+  add(upsample_u_, ShaderId::tvl1_upsample_flow, 2, sizeof(ResamplePush), kLocal2d, {bicubic});
   for (int half = 0; half < 2; ++half)
-    upsample_state_[half] =
-        kernel(ctx, ShaderId::tvl1_upsample_state, 4, sizeof(ResamplePush), kLocal2d, {bicubic, half == 1});
-  unpack_ = kernel(ctx, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
-  unpack_quad_ = kernel(ctx, ShaderId::tvl1_unpack_quad, 3, sizeof(Tvl1CountPush), kLocal1d);
-  solve_small_ = kernel(ctx, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
+    add(upsample_state_[half], ShaderId::tvl1_upsample_state, 4, sizeof(ResamplePush), kLocal2d, {bicubic, half == 1});
+  add(unpack_, ShaderId::tvl1_unpack, 3, sizeof(Tvl1CountPush), kLocal1d);
+  add(unpack_quad_, ShaderId::tvl1_unpack_quad, 3, sizeof(Tvl1CountPush), kLocal1d);
+  add(solve_small_, ShaderId::tvl1_solve_small, 4, sizeof(Tvl1SolveSmallPush), kLocalSmall);
   for (int axis = 0; axis < 2; ++axis)
     for (int affine = 0; affine < 2; ++affine)
-      blur_[axis][affine] =
-          kernel(ctx, ShaderId::blur_1d, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, affine == 1, false});
+      add(blur_[axis][affine], ShaderId::blur_1d, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, affine == 1, false});
+  gpu::build_kernels(ctx, jobs);
 }
 
 std::array<uint32_t, 3> TvL1Ops::local_size() { return kLocal2d; }

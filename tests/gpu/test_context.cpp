@@ -232,6 +232,28 @@ TEST_F(Core, KernelRejectsAnOversizedWorkgroup) {
                Error);
 }
 
+// Kernels built side by side: every job's kernel lands in its target, and one that cannot be built is
+// the error after the others finished.
+TEST_F(Core, BuildKernelsFillsEveryTargetAndRethrowsTheFirstError) {
+  const uint32_t push = std::min<uint32_t>(128, ctx().limits().maxPushConstantsSize);
+  std::vector<gpu::Kernel> kernels(gpu::kShaderCount);
+  std::vector<gpu::KernelJob> jobs;
+  for (uint32_t i = 0; i < gpu::kShaderCount; ++i)
+    jobs.push_back({&kernels[i], gpu::KernelDesc{.shader = static_cast<gpu::ShaderId>(i), .buffers = 16, .push_bytes = push}});
+  gpu::build_kernels(ctx(), jobs, 2);
+  for (uint32_t i = 0; i < gpu::kShaderCount; ++i) {
+    EXPECT_NE(kernels[i].pipeline(), vk::Pipeline{}) << gpu::shader_code(static_cast<gpu::ShaderId>(i)).name;
+    EXPECT_STREQ(kernels[i].name(), gpu::shader_code(static_cast<gpu::ShaderId>(i)).name);
+  }
+  gpu::Kernel good, bad;
+  std::vector<gpu::KernelJob> mixed{
+      {&bad, gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8, .local_size = {4096, 4096, 1}}},
+      {&good, gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8}}};
+  EXPECT_THROW(gpu::build_kernels(ctx(), mixed, 2), Error);
+  EXPECT_NE(good.pipeline(), vk::Pipeline{});
+  EXPECT_EQ(bad.pipeline(), vk::Pipeline{});
+}
+
 TEST_F(Core, FrameRingReusesSlotsAndReportsStageTimes) {
   gpu::FrameRing ring(ctx(), 2);
   Buffer a(ctx(), 4096), b(ctx(), 4096);

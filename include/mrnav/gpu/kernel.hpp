@@ -12,6 +12,7 @@
 #include <array>
 #include <bit>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "mrnav/gpu/context.hpp"
@@ -72,5 +73,14 @@ class Kernel {
   std::array<uint32_t, 3> local_size_{1, 1, 1};
   const char* name_ = "";
 };
+
+// Several kernels built side by side on up to `threads` threads (0: one per hardware thread): compiling
+// pipelines is most of a program's start, and drivers compile independent pipelines in parallel. Each
+// job's kernel is moved into *target; when any fails, the first error is rethrown after all have ended.
+struct KernelJob {
+  Kernel* target;
+  KernelDesc desc;
+};
+void build_kernels(const Context& ctx, std::span<KernelJob> jobs, unsigned threads = 0);
 
 }  // namespace mrnav::gpu
