@@ -445,6 +445,7 @@ ProfileReport Profiler::run() {
     if (m.cpu) m.cpu->set_timing(on);
     own.clear();
     own.set_enabled(on);
+    const uint64_t submits0 = m.ctx->submissions(), waits0 = m.ctx->host_waits();
     const int64_t t0 = monotonic_ns();
     auto g = m.gpu->process(m.frame, m.out, m.renderer ? &m.robot : nullptr);  // odometry: sim only
     const int64_t t_gpu = monotonic_ns();
@@ -471,6 +472,8 @@ ProfileReport Profiler::run() {
       fr.id = m.frame.stamp.id;
       fr.frame_ms = frame_ms;
       fr.latency_ms = ns_to_ms(t1 - m.frame.stamp.t_ns);
+      fr.submissions = uint32_t(m.ctx->submissions() - submits0);
+      fr.host_waits = uint32_t(m.ctx->host_waits() - waits0);
       fr.first = r.samples.size();
       latency.push_back(fr.latency_ms);
       const auto host = m.out.host_stages.items();
@@ -548,6 +551,12 @@ ProfileReport Profiler::run() {
   for (const auto& f : r.frames) fms.push_back(f.frame_ms);
   r.frame_ms = percentiles(fms);
   r.frame_mean_ms = mean(fms);
+  for (const auto& f : r.frames) {
+    r.submissions_per_frame += double(f.submissions) / double(n_frames);
+    r.host_waits_per_frame += double(f.host_waits) / double(n_frames);
+    r.most_submissions = std::max(r.most_submissions, f.submissions);
+    r.most_host_waits = std::max(r.most_host_waits, f.host_waits);
+  }
   r.latency_ms = percentiles(latency);
   r.unaccounted_ms = r.frame_mean_ms - r.sum_of_stages_ms;
   r.fps = r.frame_mean_ms > 0 ? 1000.0 / r.frame_mean_ms : 0.0;

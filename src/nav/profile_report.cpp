@@ -50,6 +50,8 @@ std::string format_table(const ProfileReport& r) {
   t += fmt::format("{:<26} {:<5} {:8.3f} {:8.3f} {:8.3f} {:8.3f}\n\n", "latency capture->command", "", r.latency_ms.p50,
                    r.latency_ms.p90, r.latency_ms.p99, r.latency_ms.max);
   t += fmt::format("rate {:.2f} fps with profiling (pipeline only; {:.2f} fps with the source's time)\n", r.fps, r.wall_fps);
+  t += fmt::format("GPU submissions per frame {:.2f} (most {}), host waits per frame {:.2f} (most {})\n",
+                   r.submissions_per_frame, r.most_submissions, r.host_waits_per_frame, r.most_host_waits);
   const auto& ov = r.profiling;
   if (ov.measured) {
     auto list = [](const std::vector<double>& v) {
@@ -98,6 +100,10 @@ std::string to_json(const ProfileReport& r) {
   j["fps"] = ms6(r.fps);
   j["wall_fps"] = ms6(r.wall_fps);
   j["latency_ms"] = percentiles_json(r.latency_ms);
+  j["submissions_per_frame"] = ms6(r.submissions_per_frame);
+  j["most_submissions"] = r.most_submissions;
+  j["host_waits_per_frame"] = ms6(r.host_waits_per_frame);
+  j["most_host_waits"] = r.most_host_waits;
   j["dropped"] = r.dropped;
   j["errors"] = r.errors;
   j["validation"] = r.validation;

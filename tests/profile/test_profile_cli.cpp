@@ -76,6 +76,11 @@ TEST(ProfileCli, JsonHasEveryStageWithATimeAndTheCsvPlotAndPictures) {
   EXPECT_FALSE(j["trace"].get<bool>());
   EXPECT_TRUE(j["dispatches"].empty());
   EXPECT_GT(j["fps"].get<double>(), 0.0);
+  // The depth-grid frame is one command buffer: one submission and one wait for its fence.
+  EXPECT_EQ(j["submissions_per_frame"].get<double>(), 1.0) << r.out;
+  EXPECT_EQ(j["most_submissions"].get<int>(), 1) << r.out;
+  EXPECT_EQ(j["host_waits_per_frame"].get<double>(), 1.0) << r.out;
+  EXPECT_EQ(j["most_host_waits"].get<int>(), 1) << r.out;
   ASSERT_TRUE(j["latency_ms"].contains("p50") && j["latency_ms"].contains("p99"));
   expect_percentiles(j["frame_ms"], "frame_ms");
   expect_percentiles(j["latency_ms"], "latency_ms");

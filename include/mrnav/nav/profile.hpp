@@ -109,6 +109,7 @@ struct FrameRecord {
   int64_t frame = 0;  // run index, warm-up included, from 0
   uint64_t id = 0;    // the source's frame id
   double frame_ms = 0.0, latency_ms = 0.0;
+  uint32_t submissions = 0, host_waits = 0;  // queue submissions and host waits on a fence in the frame
   size_t first = 0, count = 0;  // its samples in ProfileReport::samples
 };
 
@@ -130,6 +131,9 @@ struct ProfileReport {
   double unaccounted_ms = 0.0;          // frame_mean_ms - sum_of_stages_ms
   double fps = 0.0;                     // profiling on: 1000 / frame_mean_ms
   double wall_fps = 0.0;                // measured frames over the wall time, source included
+  // GPU round trips of one frame (GPU stage and CPU stage, capture not included): mean and most.
+  double submissions_per_frame = 0.0, host_waits_per_frame = 0.0;
+  uint32_t most_submissions = 0, most_host_waits = 0;
   struct Overhead {
     bool measured = false;
     int on_frames = 0, off_frames = 0, blocks = 0;
