@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   CLI::App app{"mrnav: primate-inspired robot navigation (optic flow and mental rotation) on Vulkan compute"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "Show help for every subcommand");
+  app.set_version_flag("--version", MRNAV_VERSION_STRING);
   std::string log_level = "info";
   std::string device;
   app.add_option("--log-level", log_level, "trace, debug, info, warn, error or off")->capture_default_str();
@@ -53,6 +54,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     app.exit(e);
