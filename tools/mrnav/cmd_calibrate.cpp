@@ -56,7 +56,8 @@ cv::Size parse_board(const std::string& s) {
   if (std::sscanf(s.c_str(), "%d%c%d%c", &cols, &x, &rows, &extra) != 3 || (x != 'x' && x != 'X') || cols < 2 ||
       rows < 2 || cols > 100 || rows > 100)
     throw InputError(fmt::format("--board '{}': expected COLSxROWS inner corners, e.g. 9x6", s));
-  // A square board's corners are ambiguous under a 90 degree turn: OpenCV orders them differently per view.
+  // With equal counts the corner order is ambiguous up to a quarter turn (two views of one pose may be
+  // numbered differently); a board whose counts differ has one order.
   if (cols == rows) throw InputError(fmt::format("--board '{}': use a board whose two counts differ", s));
   return {cols, rows};
 }
