@@ -1,7 +1,8 @@
 # `mrnav calibrate` (rendered views with a known camera, OpenCV's sample chessboards, imported OpenCV and
 # ROS files) and the Debian package (tools/run package; tests/tools/check-package).
 mrnav_add_test(test_calibrate SOURCES test_calibrate.cpp
-               LIBS mrnav_core mrnav_ego opencv_core opencv_imgcodecs nlohmann_json::nlohmann_json LABELS cli calibrate)
+               LIBS mrnav_core mrnav_ego opencv_core opencv_imgcodecs opencv_aruco nlohmann_json::nlohmann_json
+               LABELS cli calibrate)
 add_dependencies(test_calibrate mrnav)
 
 # The Debian package: built by cpack from this (already built) tree and checked from a throwaway root;

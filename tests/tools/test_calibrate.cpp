@@ -4,12 +4,15 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <map>
 #include <random>
 
 #include <Eigen/Geometry>
 #include <fmt/core.h>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -37,13 +40,24 @@ Intrinsics truth() {
 constexpr int kCols = 9, kRows = 6;  // inner corners
 constexpr double kSquare = 0.025;    // metres
 
-// Renders the board (inner corner (c, r) at (c, r) * kSquare on the board's plane, one white square of
-// margin around its 10 x 7 squares, mid grey beyond) as the camera sees it from `pose` (board -> camera),
-// through the lens: every pixel is the mean of 4 x 4 samples, each sample's ray found by inverting the
-// distortion (CameraModel::normalized). Grey noise of 2 levels on top.
+// A board's grey level at (x, y) on its plane, metres.
+using Shade = std::function<double(double x, double y)>;
+
+// The chessboard: inner corner (c, r) at (c, r) * kSquare, one white square of margin around its 10 x 7
+// squares, mid grey beyond.
+double chessboard(double x, double y) {
+  const double u = x / kSquare + 1.0, v = y / kSquare + 1.0;  // squares from the board's corner
+  if (u < -1 || v < -1 || u >= kCols + 2 || v >= kRows + 2) return 128;
+  if (u < 0 || v < 0 || u >= kCols + 1 || v >= kRows + 1) return 235;  // white margin
+  return (int(std::floor(u)) + int(std::floor(v))) % 2 == 0 ? 25 : 235;
+}
+
+// Renders a board as the camera sees it from `pose` (board -> camera), through the lens: every pixel is
+// the mean of 4 x 4 samples, each sample's ray found by inverting the distortion
+// (CameraModel::normalized). Grey noise of 2 levels on top.
 class Renderer {
  public:
-  explicit Renderer(const Intrinsics& k) : k_(k) {
+  explicit Renderer(const Intrinsics& k, Shade shade = chessboard) : k_(k), shade_(std::move(shade)) {
     const ego::CameraModel model(k);
     rays_.resize(size_t(k.width) * size_t(k.height) * kSamples * kSamples);
     size_t i = 0;
@@ -75,28 +89,27 @@ class Renderer {
  private:
   static constexpr int kSamples = 4;
   // The board's shade where the ray (in board coordinates: a = R^T d from the camera centre -b) meets z = 0.
-  static double shade(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  double shade(const Eigen::Vector3d& a, const Eigen::Vector3d& b) const {
     if (a.isZero() || std::abs(a.z()) < 1e-12) return 128;
     const double lambda = b.z() / a.z();
     if (lambda <= 0) return 128;
     const Eigen::Vector3d p = lambda * a - b;
-    const double u = p.x() / kSquare + 1.0, v = p.y() / kSquare + 1.0;  // squares from the board's corner
-    if (u < -1 || v < -1 || u >= kCols + 2 || v >= kRows + 2) return 128;
-    if (u < 0 || v < 0 || u >= kCols + 1 || v >= kRows + 1) return 235;  // white margin
-    return (int(std::floor(u)) + int(std::floor(v))) % 2 == 0 ? 25 : 235;
+    return shade_(p.x(), p.y());
   }
   Intrinsics k_;
+  Shade shade_;
   std::vector<Eigen::Vector3d> rays_;
 };
 
-// Board -> camera: the board's centre at `centre` (camera frame, metres), turned by `rx`, `ry`, `rz` degrees.
-Eigen::Isometry3d pose(Eigen::Vector3d centre, double rx, double ry, double rz) {
+// Board -> camera: the board's centre (`board_centre` on its plane) at `centre` (camera frame, metres),
+// turned by `rx`, `ry`, `rz` degrees.
+Eigen::Isometry3d pose(Eigen::Vector3d centre, double rx, double ry, double rz,
+                       Eigen::Vector3d board_centre = {kSquare * (kCols - 1) / 2.0, kSquare * (kRows - 1) / 2.0, 0.0}) {
   const double d = M_PI / 180.0;
   const Eigen::Matrix3d r = (Eigen::AngleAxisd(rz * d, Eigen::Vector3d::UnitZ()) *
                              Eigen::AngleAxisd(ry * d, Eigen::Vector3d::UnitY()) *
                              Eigen::AngleAxisd(rx * d, Eigen::Vector3d::UnitX()))
                                 .toRotationMatrix();
-  const Eigen::Vector3d board_centre(kSquare * (kCols - 1) / 2.0, kSquare * (kRows - 1) / 2.0, 0.0);
   Eigen::Isometry3d t = Eigen::Isometry3d::Identity();
   t.linear() = r;
   t.translation() = centre - r * board_centre;
@@ -119,16 +132,23 @@ double max_pixel_difference(const Intrinsics& a, const Intrinsics& b, double rad
 }
 
 // The farthest any inner corner of the views lies from the principal point.
-double corner_radius(const Intrinsics& k, const std::vector<Eigen::Isometry3d>& poses) {
+std::vector<Eigen::Vector3d> chessboard_corners() {
+  std::vector<Eigen::Vector3d> corners;
+  for (int row = 0; row < kRows; ++row)
+    for (int col = 0; col < kCols; ++col) corners.emplace_back(col * kSquare, row * kSquare, 0.0);
+  return corners;
+}
+
+double corner_radius(const Intrinsics& k, const std::vector<Eigen::Isometry3d>& poses,
+                     const std::vector<Eigen::Vector3d>& corners) {
   const ego::CameraModel model(k);
   double r = 0;
   for (const auto& p : poses)
-    for (int row = 0; row < kRows; ++row)
-      for (int col = 0; col < kCols; ++col) {
-        const Eigen::Vector3d c = p * Eigen::Vector3d(col * kSquare, row * kSquare, 0.0);
-        const Eigen::Vector2d px = model.pixel({c.x() / c.z(), c.y() / c.z()});
-        r = std::max(r, std::hypot(px.x() - k.cx, px.y() - k.cy));
-      }
+    for (const auto& corner : corners) {
+      const Eigen::Vector3d c = p * corner;
+      const Eigen::Vector2d px = model.pixel({c.x() / c.z(), c.y() / c.z()});
+      r = std::max(r, std::hypot(px.x() - k.cx, px.y() - k.cy));
+    }
   return r;
 }
 
@@ -159,7 +179,7 @@ TEST(Calibrate, RecoversTheCameraThatRenderedTheViews) {
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["views"], poses.size()) << "the board must be found in every view";
   const Intrinsics got = read_camera_file(out).intrinsics;
-  const double radius = corner_radius(k, poses);
+  const double radius = corner_radius(k, poses, chessboard_corners());
   const double lens = max_pixel_difference(k, got, radius);
   std::printf("rendered views: RMS %.3f px; fx %.2f fy %.2f cx %.2f cy %.2f; k = [%.4f %.4f %.5f %.5f %.4f]; "
               "lens model within %.3f px of the truth out to %.0f px from the centre (%.2f px over the whole image)\n",
@@ -191,6 +211,86 @@ TEST(Calibrate, RecoversTheCameraThatRenderedTheViews) {
     EXPECT_EQ(p.cols, k.width);
     EXPECT_EQ(p.rows, k.height);
   }
+}
+
+// A ChArUco board (10 x 7 squares of 25 mm, 18 mm markers of OpenCV's 5x5_100 dictionary in the white
+// squares), drawn from OpenCV's own marker bits and object points, seen through the same camera; views may
+// cut the board off at the image's edge.
+TEST(Calibrate, RecoversTheCameraFromChArUcoViews) {
+  constexpr int kSquaresX = 10, kSquaresY = 7;
+  constexpr double kSide = 0.025, kMarker = 0.018;
+  const auto board = cv::aruco::CharucoBoard::create(kSquaresX, kSquaresY, float(kSide), float(kMarker),
+                                                     cv::aruco::getPredefinedDictionary(cv::aruco::DICT_5X5_100));
+  // Each marker's picture and which square holds it; the squares without one are black.
+  constexpr int kSidePx = 7 * 12;
+  std::vector<cv::Mat> pictures;
+  std::map<std::pair<int, int>, size_t> square_marker;
+  for (size_t i = 0; i < board->ids.size(); ++i) {
+    cv::Mat m;
+    board->dictionary->drawMarker(board->ids[i], kSidePx, m, 1);
+    pictures.push_back(m);
+    const auto& c = board->objPoints[i];
+    const double x = (c[0].x + c[2].x) / 2, y = (c[0].y + c[2].y) / 2;
+    square_marker[{int(std::floor(x / kSide)), int(std::floor(y / kSide))}] = i;
+  }
+  const Shade charuco = [&](double x, double y) -> double {
+    const double u = x / kSide, v = y / kSide;
+    if (u < -1 || v < -1 || u >= kSquaresX + 1 || v >= kSquaresY + 1) return 128;
+    if (u < 0 || v < 0 || u >= kSquaresX || v >= kSquaresY) return 235;  // white margin
+    const auto it = square_marker.find({int(std::floor(u)), int(std::floor(v))});
+    if (it == square_marker.end()) return 25;
+    // Where the point lies in the marker: along its first edge (the picture's x) and its last (y).
+    const auto& c = board->objPoints[it->second];
+    const Eigen::Vector2d p(x - c[0].x, y - c[0].y), ex(c[1].x - c[0].x, c[1].y - c[0].y),
+        ey(c[3].x - c[0].x, c[3].y - c[0].y);
+    const double a = p.dot(ex) / ex.squaredNorm(), b = p.dot(ey) / ey.squaredNorm();
+    if (a < 0 || b < 0 || a >= 1 || b >= 1) return 235;
+    const uint8_t bit = pictures[it->second].at<uint8_t>(int(b * kSidePx), int(a * kSidePx));
+    return bit ? 235 : 25;
+  };
+  const fs::path dir = test::scratch_dir(), views = dir / "views";
+  fs::create_directories(views);
+  const Intrinsics k = truth();
+  const Renderer renderer(k, charuco);
+  const Eigen::Vector3d centre(kSide * kSquaresX / 2, kSide * kSquaresY / 2, 0);
+  // As the chessboard's views, farther into the corners: there the board runs off the image.
+  const std::vector<Eigen::Isometry3d> poses = {
+      pose({0.0, 0.0, 0.45}, 0, 0, 0, centre),          pose({-0.16, -0.11, 0.45}, 15, -15, 5, centre),
+      pose({0.16, -0.11, 0.45}, 15, 15, -5, centre),    pose({-0.16, 0.11, 0.45}, -15, -15, -5, centre),
+      pose({0.16, 0.11, 0.45}, -15, 15, 5, centre),     pose({0.0, 0.0, 0.55}, 35, 0, 0, centre),
+      pose({0.0, 0.0, 0.55}, 0, 35, 10, centre),        pose({-0.14, 0.0, 0.5}, 0, -30, 0, centre),
+      pose({0.14, 0.0, 0.5}, 0, 30, 0, centre),         pose({0.0, -0.1, 0.5}, 30, 0, 15, centre),
+      pose({0.0, 0.1, 0.5}, -30, 0, -15, centre),       pose({0.02, 0.01, 0.6}, -10, 10, 30, centre),
+  };
+  for (size_t i = 0; i < poses.size(); ++i)
+    ASSERT_TRUE(cv::imwrite((views / fmt::format("view{:02d}.png", i)).string(), renderer.render(poses[i], uint32_t(100 + i))));
+
+  const fs::path out = dir / "camera.toml";
+  const auto r = run_mrnav(dir, fmt::format("calibrate {} --charuco --board 10x7 --square {} --marker {} "
+                                            "--dictionary 5x5_100 -o {} --json",
+                                            quoted(views), kSide, kMarker, quoted(out)));
+  ASSERT_EQ(r.status, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["views"], poses.size()) << "the board must be found in every view";
+  const Intrinsics got = read_camera_file(out).intrinsics;
+  std::vector<Eigen::Vector3d> corners;
+  for (const auto& c : board->chessboardCorners) corners.emplace_back(c.x, c.y, c.z);
+  const double radius = corner_radius(k, poses, corners);
+  const double lens = max_pixel_difference(k, got, std::min(radius, 400.0));
+  std::printf("ChArUco views: RMS %.3f px; fx %.2f fy %.2f cx %.2f cy %.2f; lens model within %.3f px of the truth "
+              "out to %.0f px from the centre\n",
+              double(j["rms_px"]), got.fx, got.fy, got.cx, got.cy, lens, std::min(radius, 400.0));
+  // OpenCV's ChArUco corners (interpolated from the markers, then refined between them) are less exact
+  // than its chessboard corners on the same camera (RMS 0.10 against 0.07 px here, the principal point
+  // 1.7 px off against 0.2): 0.5% on the focal lengths, 2.5 px on the principal point and the lens model.
+  EXPECT_LT(double(j["rms_px"]), 0.15);
+  EXPECT_NEAR(got.fx, k.fx, 0.005 * k.fx);
+  EXPECT_NEAR(got.fy, k.fy, 0.005 * k.fy);
+  EXPECT_NEAR(got.cx, k.cx, 2.5);
+  EXPECT_NEAR(got.cy, k.cy, 2.5);
+  EXPECT_GT(radius, 300.0);
+  EXPECT_LT(lens, 2.5);
+  EXPECT_FALSE(cv::imread((dir / "camera-corners.png").string()).empty());
 }
 
 // OpenCV's own sample views (left01.jpg to left14.jpg, left10 absent: 13 views of a 9x6 board), from

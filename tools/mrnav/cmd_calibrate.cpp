@@ -1,4 +1,4 @@
-// mrnav calibrate: a camera's intrinsics and lens distortion from views of a chessboard (a folder of
+// mrnav calibrate: a camera's intrinsics and lens distortion from views of a chessboard or a ChArUco board (a folder of
 // images or a live V4L2 camera) with OpenCV's calibration, written as mrnav's camera.toml; or an
 // OpenCV calibration YAML / ROS camera_info YAML imported into camera.toml. docs/calibration.md.
 #include <algorithm>
@@ -10,6 +10,7 @@
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -35,6 +36,9 @@ struct CalibrateOptions {
   std::string import;  // FILE.yaml
   std::string board = "9x6";
   double square = 0.025;
+  bool charuco = false;          // a ChArUco board (OpenCV contrib aruco) instead of a chessboard
+  double marker = 0;             // ChArUco: the markers' side, metres (0: 0.7 squares)
+  std::string dictionary = "5x5_100";
   std::string out;
   std::string dump;
   int views = 20;           // v4l2: views to take
@@ -43,27 +47,91 @@ struct CalibrateOptions {
   bool json = false;
 };
 
-// One image in which the board was found.
-struct View {
-  std::string name;                  // file name (or frame-NNN for a camera)
-  cv::Mat image;                     // 8-bit grey
-  std::vector<cv::Point2f> corners;  // refined, in OpenCV's row-major order
+// The calibration target: a chessboard (`board` counts its inner corners) or a ChArUco board (`board`
+// counts its squares; markers in the white squares name every corner, so that a view need not show it
+// whole).
+struct Target {
+  cv::Size board;
+  double square = 0;
+  cv::Ptr<cv::aruco::CharucoBoard> charuco;  // null for a chessboard
+  std::string describe() const {
+    return charuco ? fmt::format("{}x{} ChArUco", board.width, board.height)
+                   : fmt::format("{}x{}", board.width, board.height);
+  }
 };
 
-cv::Size parse_board(const std::string& s) {
+// The corners found in one image, and where they are on the board (metres, z = 0).
+struct Detection {
+  std::vector<cv::Point2f> corners;
+  std::vector<int> ids;  // ChArUco corner ids (empty for a chessboard: every corner, row by row)
+  std::vector<cv::Point3f> object;
+};
+
+// One image in which the board was found.
+struct View {
+  std::string name;  // file name (or frame-NNN for a camera)
+  cv::Mat image;     // 8-bit grey
+  Detection found;
+};
+
+cv::Size parse_board(const std::string& s, bool charuco) {
   int cols = 0, rows = 0;
   char x = 0, extra = 0;
-  if (std::sscanf(s.c_str(), "%d%c%d%c", &cols, &x, &rows, &extra) != 3 || (x != 'x' && x != 'X') || cols < 2 ||
-      rows < 2 || cols > 100 || rows > 100)
-    throw InputError(fmt::format("--board '{}': expected COLSxROWS inner corners, e.g. 9x6", s));
-  // With equal counts the corner order is ambiguous up to a quarter turn (two views of one pose may be
-  // numbered differently); a board whose counts differ has one order.
-  if (cols == rows) throw InputError(fmt::format("--board '{}': use a board whose two counts differ", s));
+  const int least = charuco ? 3 : 2;
+  if (std::sscanf(s.c_str(), "%d%c%d%c", &cols, &x, &rows, &extra) != 3 || (x != 'x' && x != 'X') || cols < least ||
+      rows < least || cols > 100 || rows > 100)
+    throw InputError(fmt::format("--board '{}': expected COLSxROWS {}, e.g. {}", s,
+                                 charuco ? "squares" : "inner corners", charuco ? "7x5" : "9x6"));
+  // With equal counts a chessboard's corner order is ambiguous up to a quarter turn (two views of one
+  // pose may be numbered differently); a board whose counts differ has one order. ChArUco's markers
+  // number the corners.
+  if (cols == rows && !charuco) throw InputError(fmt::format("--board '{}': use a board whose two counts differ", s));
   return {cols, rows};
 }
 
-// Finds the board's inner corners and refines them to a fraction of a pixel.
-std::optional<std::vector<cv::Point2f>> find_corners(const cv::Mat& grey, cv::Size board) {
+// "5x5_100" -> cv::aruco::DICT_5X5_100 (OpenCV's predefined dictionaries, 4x4 to 7x7, 50 to 1000 markers).
+int parse_dictionary(const std::string& s) {
+  int bits = 0, bits2 = 0, count = 0;
+  char extra = 0;
+  const std::vector<int> counts = {50, 100, 250, 1000};
+  if (std::sscanf(s.c_str(), "%dx%d_%d%c", &bits, &bits2, &count, &extra) == 3 && bits == bits2 && bits >= 4 &&
+      bits <= 7) {
+    const auto c = std::find(counts.begin(), counts.end(), count);
+    if (c != counts.end()) return (bits - 4) * 4 + int(c - counts.begin());
+  }
+  throw InputError(fmt::format("--dictionary '{}': expected NxN_M with N 4 to 7 and M 50, 100, 250 or 1000, e.g. 5x5_100", s));
+}
+
+Target make_target(const CalibrateOptions& o) {
+  Target t;
+  t.board = parse_board(o.board, o.charuco);
+  t.square = o.square;
+  if (o.charuco) {
+    const double marker = o.marker > 0 ? o.marker : 0.7 * o.square;
+    if (marker >= o.square) throw InputError(fmt::format("--marker {}: must be smaller than --square {}", marker, o.square));
+    t.charuco = cv::aruco::CharucoBoard::create(t.board.width, t.board.height, float(o.square), float(marker),
+                                                cv::aruco::getPredefinedDictionary(parse_dictionary(o.dictionary)));
+  }
+  return t;
+}
+
+std::optional<Detection> find_charuco(const cv::Mat& grey, const Target& t) {
+  std::vector<std::vector<cv::Point2f>> markers;
+  std::vector<int> marker_ids;
+  cv::aruco::detectMarkers(grey, t.charuco->dictionary, markers, marker_ids);
+  if (marker_ids.empty()) return std::nullopt;
+  Detection d;
+  cv::aruco::interpolateCornersCharuco(markers, marker_ids, grey, t.charuco, d.corners, d.ids);
+  // Four points fix a view's pose; six keep it from resting on one row of corners.
+  if (d.corners.size() < 6) return std::nullopt;
+  for (int id : d.ids) d.object.push_back(t.charuco->chessboardCorners[size_t(id)]);
+  return d;
+}
+
+// Finds the board's corners and refines them to a fraction of a pixel.
+std::optional<Detection> find_corners(const cv::Mat& grey, const Target& t) {
+  if (t.charuco) return find_charuco(grey, t);
+  const cv::Size board = t.board;
   std::vector<cv::Point2f> corners;
   if (!cv::findChessboardCorners(grey, board, corners, cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE))
     return std::nullopt;
@@ -80,7 +148,11 @@ std::optional<std::vector<cv::Point2f>> find_corners(const cv::Mat& grey, cv::Si
   const int half = std::clamp(int(spacing / 3.0), 2, 11);
   cv::cornerSubPix(grey, corners, cv::Size(half, half), cv::Size(-1, -1),
                    cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 50, 1e-3));
-  return corners;
+  Detection d;
+  d.corners = std::move(corners);
+  for (int r = 0; r < board.height; ++r)
+    for (int c = 0; c < board.width; ++c) d.object.emplace_back(float(c * t.square), float(r * t.square), 0.0f);
+  return d;
 }
 
 bool is_image(const fs::path& p) {
@@ -90,7 +162,7 @@ bool is_image(const fs::path& p) {
   return kinds.contains(e);
 }
 
-std::vector<View> views_from_dir(const fs::path& dir, cv::Size board, cv::Size& size, int& images) {
+std::vector<View> views_from_dir(const fs::path& dir, const Target& board, cv::Size& size, int& images) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw InputError(fmt::format("{}: not a directory (nor v4l2:/dev/videoN)", dir.string()));
   std::vector<fs::path> files;
@@ -116,14 +188,14 @@ std::vector<View> views_from_dir(const fs::path& dir, cv::Size board, cv::Size& 
 
 // Live: frames from the camera through the daemon's V4L2 source; a frame is a view when the board is in
 // it and at least `interval` seconds have passed since the last view taken (so that the user moves it).
-std::vector<View> views_from_v4l2(const std::string& path, const CalibrateOptions& o, cv::Size board, cv::Size& size,
+std::vector<View> views_from_v4l2(const std::string& path, const CalibrateOptions& o, const Target& board, cv::Size& size,
                                   int& images, double& fps) {
   MonotonicClock clock;
   daemon::SourceOptions::V4l2 v4l2;
   daemon::V4l2Source source(path, v4l2, daemon::make_kernel_v4l2(), clock);
   fps = v4l2.fps;
-  spdlog::info("{}: show the {}x{} board from different angles and distances; {} views wanted", source.describe(),
-               board.width, board.height, o.views);
+  spdlog::info("{}: show the {} board from different angles and distances; {} views wanted", source.describe(),
+               board.describe(), o.views);
   daemon::Frame frame;
   std::vector<View> views;
   const int64_t start = clock.now_ns();
@@ -163,11 +235,12 @@ void write_rgb_png(const fs::path& path, const cv::Mat& bgr) {
 
 // The detected corners (OpenCV's coloured rows) with the calibrated model's reprojections as white
 // circles, and the view undistorted with the calibrated model.
-void write_pictures(const View& v, const std::vector<cv::Point2f>& reprojected, cv::Size board, const cv::Mat& camera,
+void write_pictures(const View& v, const std::vector<cv::Point2f>& reprojected, const Target& t, const cv::Mat& camera,
                     const cv::Mat& distortion, const fs::path& corners_png, const fs::path& undistorted_png) {
   cv::Mat bgr;
   cv::cvtColor(v.image, bgr, cv::COLOR_GRAY2BGR);
-  cv::drawChessboardCorners(bgr, board, v.corners, true);
+  if (t.charuco) cv::aruco::drawDetectedCornersCharuco(bgr, v.found.corners, cv::noArray(), cv::Scalar(0, 0, 255));
+  else cv::drawChessboardCorners(bgr, t.board, v.found.corners, true);
   for (const auto& p : reprojected) cv::circle(bgr, p, 6, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
   write_rgb_png(corners_png, bgr);
   cv::Mat undistorted;
@@ -194,8 +267,8 @@ void print_mrnavd_camera(const Intrinsics& k) {
 }
 
 int run_calibrate(const CalibrateOptions& o) {
-  const cv::Size board = parse_board(o.board);
   if (!(o.square > 0) || o.square > 10) throw InputError(fmt::format("--square {}: expected metres, > 0", o.square));
+  const Target board = make_target(o);
   const fs::path out = o.out;
   cv::Size size;
   int images = 0;
@@ -211,17 +284,14 @@ int run_calibrate(const CalibrateOptions& o) {
   }
   // Zhang's planar method needs three views for the five intrinsics with skew; fewer cannot calibrate.
   if (views.size() < 3)
-    throw InputError(fmt::format("{}: the {}x{} board was found in {} of {} images; at least 3 are needed (10 or "
+    throw InputError(fmt::format("{}: the {} board was found in {} of {} images; at least 3 are needed (10 or "
                                  "more from different angles give a good calibration)",
-                                 o.source, board.width, board.height, views.size(), images));
+                                 o.source, board.describe(), views.size(), images));
   if (views.size() < 10) spdlog::warn("{} views: 10 or more from different angles give a better calibration", views.size());
 
-  std::vector<cv::Point3f> grid;
-  for (int r = 0; r < board.height; ++r)
-    for (int c = 0; c < board.width; ++c) grid.emplace_back(float(c * o.square), float(r * o.square), 0.0f);
-  std::vector<std::vector<cv::Point3f>> object(views.size(), grid);
+  std::vector<std::vector<cv::Point3f>> object;
   std::vector<std::vector<cv::Point2f>> image;
-  for (const auto& v : views) image.push_back(v.corners);
+  for (const auto& v : views) object.push_back(v.found.object), image.push_back(v.found.corners);
   cv::Mat camera, distortion;
   std::vector<cv::Mat> rvecs, tvecs;
   const double rms = cv::calibrateCamera(object, image, size, camera, distortion, rvecs, tvecs);
@@ -232,13 +302,13 @@ int run_calibrate(const CalibrateOptions& o) {
   std::vector<double> view_rms;
   std::vector<std::vector<cv::Point2f>> reprojected(views.size());
   for (size_t i = 0; i < views.size(); ++i) {
-    cv::projectPoints(grid, rvecs[i], tvecs[i], camera, distortion, reprojected[i]);
+    cv::projectPoints(object[i], rvecs[i], tvecs[i], camera, distortion, reprojected[i]);
     double sum = 0;
-    for (size_t j = 0; j < grid.size(); ++j) {
-      const cv::Point2f d = reprojected[i][j] - views[i].corners[j];
+    for (size_t j = 0; j < object[i].size(); ++j) {
+      const cv::Point2f d = reprojected[i][j] - image[i][j];
       sum += d.dot(d);
     }
-    view_rms.push_back(std::sqrt(sum / double(grid.size())));
+    view_rms.push_back(std::sqrt(sum / double(object[i].size())));
   }
 
   CameraFile cam = start_from(out);
@@ -274,9 +344,9 @@ int run_calibrate(const CalibrateOptions& o) {
   }
 
   write_camera_file(out, cam,
-                    fmt::format("mrnav calibrate {} --board {} --square {}: {} of {} images show the board, RMS "
+                    fmt::format("mrnav calibrate {} --board {}{} --square {}: {} of {} images show the board, RMS "
                                 "reprojection error {:.3f} px",
-                                o.source, o.board, o.square, views.size(), images, rms));
+                                o.source, o.board, o.charuco ? " --charuco" : "", o.square, views.size(), images, rms));
 
   nlohmann::json j;
   j["out"] = o.out;
@@ -410,7 +480,11 @@ Runner setup(CLI::App& cmd) {
   auto o = std::make_shared<CalibrateOptions>();
   cmd.add_option("SOURCE", o->source, "a folder of chessboard images, or v4l2:/dev/videoN for a live camera");
   cmd.add_option("--import", o->import, "an OpenCV calibration YAML or a ROS camera_info YAML to convert instead");
-  cmd.add_option("--board", o->board, "the chessboard's inner corners, COLSxROWS")->capture_default_str();
+  cmd.add_option("--board", o->board, "the chessboard's inner corners, COLSxROWS (with --charuco: its squares)")
+      ->capture_default_str();
+  cmd.add_flag("--charuco", o->charuco, "the board is a ChArUco board (markers in its white squares)");
+  cmd.add_option("--marker", o->marker, "ChArUco: the markers' side, metres (default: 0.7 squares)");
+  cmd.add_option("--dictionary", o->dictionary, "ChArUco: the markers' dictionary, NxN_M")->capture_default_str();
   cmd.add_option("--square", o->square, "the side of one square, metres (only the extrinsics depend on it)")
       ->capture_default_str();
   cmd.add_option("-o,--out", o->out, "the camera.toml to write (its mount, fps and depth_scale are kept)")->required();
