@@ -306,8 +306,9 @@ TEST(Calibrate, OpenCvSampleChessboardsReprojectWithinHalfAPixel) {
   }
   ASSERT_EQ(copied, 13) << samples << ": OpenCV's sample chessboards are missing; install opencv-doc (tools/deps.txt)";
   const fs::path out = dir / "camera.toml";
+  // The pictures go into the views' own folder: a second run must leave them out.
   const auto r = run_mrnav(dir, fmt::format("calibrate {} --board 9x6 -o {} --dump {} --json", quoted(views),
-                                            quoted(out), quoted(dir / "pictures")));
+                                            quoted(out), quoted(views)));
   ASSERT_EQ(r.status, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);
   std::printf("opencv-doc left*.jpg: board in %d of %d, RMS %.3f px\n", int(j["views"]), int(j["images"]),
@@ -319,8 +320,13 @@ TEST(Calibrate, OpenCvSampleChessboardsReprojectWithinHalfAPixel) {
   EXPECT_EQ(got.width, 640);
   EXPECT_EQ(got.height, 480);
   EXPECT_EQ(j["pictures"].size(), 2 * size_t(j["views"]));
-  EXPECT_TRUE(fs::exists(dir / "pictures" / "left01-corners.png"));
-  EXPECT_TRUE(fs::exists(dir / "pictures" / "left01-undistorted.png"));
+  EXPECT_TRUE(fs::exists(views / "left01-corners.png"));
+  EXPECT_TRUE(fs::exists(views / "left01-undistorted.png"));
+  const auto again = run_mrnav(dir, fmt::format("calibrate {} --board 9x6 -o {} --json", quoted(views), quoted(out)));
+  ASSERT_EQ(again.status, 0) << again.err;
+  const auto k = nlohmann::json::parse(again.out);
+  EXPECT_EQ(k["images"], 13);
+  EXPECT_EQ(k["rms_px"], j["rms_px"]);
 }
 
 TEST(Calibrate, TooFewViewsOrNoImagesIsOneLineAndExitTwo) {

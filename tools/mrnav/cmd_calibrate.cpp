@@ -166,8 +166,17 @@ std::vector<View> views_from_dir(const fs::path& dir, const Target& board, cv::S
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw InputError(fmt::format("{}: not a directory (nor v4l2:/dev/videoN)", dir.string()));
   std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(dir))
-    if (e.is_regular_file() && is_image(e.path())) files.push_back(e.path());
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (!e.is_regular_file() || !is_image(e.path())) continue;
+    // The pictures an earlier run wrote into the folder are not views (the undistorted one has another
+    // lens).
+    const std::string stem = e.path().stem().string();
+    if (stem.ends_with("-corners") || stem.ends_with("-undistorted")) {
+      spdlog::info("{}: left out (a picture mrnav calibrate writes)", e.path().filename().string());
+      continue;
+    }
+    files.push_back(e.path());
+  }
   std::sort(files.begin(), files.end());
   if (files.empty()) throw InputError(fmt::format("{}: no images (png, jpg, pgm, ppm, bmp, tif)", dir.string()));
   std::vector<View> views;
