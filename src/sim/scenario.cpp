@@ -40,8 +40,11 @@ std::array<double, N> arr(const Table& t, std::string_view key, const std::array
 }
 
 Pose2 pose(const Table& t, std::string_view key, const Pose2& fallback) {
-  const auto v = t.numbers(key, {fallback.x, fallback.y, rad2deg(fallback.theta)}, kCoord, 3, 3);
-  if (std::abs(v[2]) > 360.0) t.fail(key, fmt::format("heading {:g} deg is out of range [-360, 360]", v[2]));
+  // One range for the three elements (the heading's), then the position's own.
+  const auto v = t.numbers(key, {fallback.x, fallback.y, rad2deg(fallback.theta)}, kAngleDeg, 3, 3);
+  for (int i = 0; i < 2; ++i)
+    if (v[i] < kCoord.lo || v[i] > kCoord.hi)
+      t.fail(key, fmt::format("element {} = {:g} is out of range [{:g}, {:g}]", i, v[i], kCoord.lo, kCoord.hi));
   return {v[0], v[1], wrap_angle(deg2rad(v[2]))};
 }
 
