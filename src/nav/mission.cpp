@@ -23,6 +23,7 @@
 #include "mrnav/robot/pioneer.hpp"
 #include "mrnav/robot/stream.hpp"
 #include "mrnav/sim/clock.hpp"
+#include "mrnav/sim/generator.hpp"
 #include "mrnav/sim/random.hpp"
 #include "mrnav/sim/renderer.hpp"
 #include "mrnav/sim/robot_model.hpp"
@@ -200,6 +201,11 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
                  scenario_.robot.goal.y, rad2deg(scenario_.robot.goal.theta), goal_.pathways());
   }
   if (!options_.record_goal.empty()) save_goal(options_.record_goal, goal_);
+  if (options_.change_seed) {
+    // The drive happens in the room as it is later: the goal was recorded before the change.
+    scenario_ = sim::changed_room(scenario_, *options_.change_seed);
+    scene_ = std::make_unique<sim::Scene>(scenario_);
+  }
 }
 
 MissionRunner::~MissionRunner() = default;

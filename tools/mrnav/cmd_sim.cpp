@@ -13,6 +13,7 @@
 #include <spdlog/spdlog.h>
 
 #include "command.hpp"
+#include "sim_bench.hpp"
 #include "mrnav/core/error.hpp"
 #include "mrnav/core/stats.hpp"
 #include "mrnav/core/time.hpp"
@@ -88,19 +89,28 @@ Runner setup_render(CLI::App& cmd) {
 
 Register reg_render("sim", "render", "Render a scenario to frames, depth, exact flow, poses and odometry", setup_render);
 
-// mrnav sim bench: renderer cost per frame, configurations side by side in one run.
+// mrnav sim bench --scenario F: renderer cost per frame, configurations side by side in one run.
+// mrnav sim bench --rooms A-B: the generated-room navigation benchmark (cmd_sim_bench.cpp).
 struct BenchArgs {
   std::string scenario;
   int frames = 30;
   bool json = false;
+  RoomBenchArgs rooms;
 };
 
 Runner setup_bench(CLI::App& cmd) {
   auto a = std::make_shared<BenchArgs>();
-  cmd.add_option("--scenario", a->scenario, "Scenario file")->required();
+  cmd.add_option("--scenario", a->scenario, "Renderer-cost bench of this scenario file");
   cmd.add_option("--frames", a->frames, "Frames per configuration (straight trajectory, 0.5 m/s)")->capture_default_str();
   cmd.add_flag("--json", a->json, "Print one JSON object");
+  add_room_bench_options(cmd, a->rooms);
   return [a] {
+    if (!a->rooms.rooms.empty()) {
+      if (!a->scenario.empty()) throw InputError("sim bench: --scenario (renderer cost) and --rooms (navigation) exclude each other");
+      a->rooms.json = a->json;
+      return run_room_bench(a->rooms);
+    }
+    if (a->scenario.empty()) throw InputError("sim bench: give --scenario FILE (renderer cost) or --rooms A-B (navigation)");
     if (a->frames < 2 || a->frames > 100000) throw InputError(fmt::format("--frames {}: expected 2 to 100000", a->frames));
     const sim::Scenario s = sim::load_scenario(a->scenario);
     const int64_t t0 = monotonic_ns();
@@ -216,7 +226,7 @@ Runner setup_pioneer(CLI::App& cmd) {
 Register reg_pioneer("sim", "pioneer", "Run the simulated Pioneer (ARCOS) on a pseudo-terminal until SIGINT/SIGTERM",
                      setup_pioneer);
 
-Register reg_bench("sim", "bench", "Renderer and ground-truth flow cost per frame, configurations side by side",
+Register reg_bench("sim", "bench", "--rooms A-B: navigation in generated rooms; --scenario F: renderer and ground-truth flow cost",
                    setup_bench);
 
 }  // namespace

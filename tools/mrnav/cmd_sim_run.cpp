@@ -25,6 +25,7 @@ namespace {
 struct MissionArgs {
   std::string scenario, pathway = "depth-grid", config, size, goal, record_goal, plot;
   double fps = 10.0, latency = 0.1;
+  int64_t changed_room = -1;  // none
   bool json = false;
 };
 
@@ -41,6 +42,9 @@ void add_mission_options(CLI::App& cmd, MissionArgs& a) {
   cmd.add_option("--latency", a.latency, "Pipeline latency, capture to command, simulated seconds")->capture_default_str();
   cmd.add_option("--goal", a.goal, "Goal file (recorded goal or advice); default: recorded at the scenario's goal");
   cmd.add_option("--record-goal", a.record_goal, "Save the goal the mission uses to this file (goal.json + files beside it)");
+  cmd.add_option("--changed-room", a.changed_room, "Change the room between the goal's recording and the drive (lamp "
+                                                   "moved and dimmed, ambient light, one object moved or removed; "
+                                                   "sim/generator.hpp), drawn from this seed");
   cmd.add_flag("--json", a.json, "Print one JSON object");
 }
 
@@ -71,6 +75,8 @@ Prepared prepare(const MissionArgs& a) {
   p.options.latency_s = a.latency;
   p.options.goal_file = a.goal;
   p.options.record_goal = a.record_goal;
+  if (a.changed_room >= 0) p.options.change_seed = uint64_t(a.changed_room);
+  else if (a.changed_room != -1) throw InputError(fmt::format("--changed-room {}: expected a seed >= 0", a.changed_room));
   return p;
 }
 

@@ -56,6 +56,8 @@ struct MissionOptions {
   double tolerance_deg = 5.0;
   std::filesystem::path goal_file;    // empty: record the goal at the scenario's goal pose
   std::filesystem::path record_goal;  // save the goal used here (recorded or loaded)
+  // A changed room (sim::changed_room from this seed) for the drives, after the goal's recording.
+  std::optional<uint64_t> change_seed;
   int dump_every = 10;  // with a dump directory (MissionRunner::run): pictures of every dump_every-th frame
 };
 
