@@ -77,7 +77,14 @@ std::string last_line(const fs::path& p) {
 
 // The failure's cause without its numbers, so that runs failing the same way fall in one group.
 std::string cause_of(const Mission& m) {
-  if (!m.error.empty()) return "no result (the run failed)";
+  const auto without_numbers = [](const std::string& text) {
+    return std::regex_replace(text, std::regex(R"([-+]?[0-9]*\.?[0-9]+)"), "#");
+  };
+  if (!m.error.empty()) {
+    // "exit N: mrnav: what went wrong": the run's own message names the cause.
+    const std::string why = std::regex_replace(m.error, std::regex(R"(^exit -?[0-9]+: (mrnav: )?)"), "");
+    return "run failed: " + without_numbers(why);
+  }
   const std::string stopped = m.result.value("stopped", std::string());
   static const std::pair<const char*, const char*> known[] = {
       {"collided", "collided"},
@@ -90,7 +97,7 @@ std::string cause_of(const Mission& m) {
   };
   for (const auto& [prefix, name] : known)
     if (stopped.rfind(prefix, 0) == 0) return name;
-  return std::regex_replace(stopped, std::regex(R"([-+]?[0-9]*\.?[0-9]+)"), "#");
+  return without_numbers(stopped);
 }
 
 std::string rerun_hint(const RoomBenchArgs& a, const Mission& m) {
@@ -266,20 +273,12 @@ int run_room_bench(const RoomBenchArgs& a) {
                                     {"rerun", rerun_hint(a, *m)}});
           rooms += fmt::format("{}{}", rooms.empty() ? "" : " ", m->room) + (a.starts > 1 ? fmt::format("/{}", m->start) : "");
         }
-        if (!a.json) fmt::print("  failed ({}) x{}: rooms {}\n", cause, group.size(), rooms);
+        if (!a.json) fmt::print("  failed ({}) x{}: rooms {}\n    rerun the first: {}\n", cause, group.size(), rooms,
+                                rerun_hint(a, *group.front()));
         jp["failures"].push_back(std::move(jg));
       }
       report["results"].push_back(std::move(jp));
     }
-  }
-  if (!a.json) {
-    bool any = false;
-    for (const Mission& m : missions)
-      if (!(m.error.empty() && m.result.value("reached", false))) {
-        if (!any) fmt::print("rerun a failure (room/start as above):\n");
-        if (!any) fmt::print("  {}\n", rerun_hint(a, m));
-        any = true;
-      }
   }
   if (a.json) print_json(report.dump());
   if (!keep) fs::remove_all(dir, ec);
