@@ -104,6 +104,13 @@ TEST(Scenario, WrongTypesAndEnumsAndSemanticChecks) {
   e = error_of("[robot]\nstart = [50, 0, 0]\n");
   EXPECT_NE(e.find("robot.start"), std::string::npos) << e;
   EXPECT_NE(e.find("room"), std::string::npos) << e;
+  // Headings take the whole [-360, 360] (generated rooms face every way); positions keep [-100, 100].
+  EXPECT_NEAR(rad2deg(parse_scenario("[robot]\nstart = [0, 0, 170]\n", "t").robot.start.theta), 170.0, 1e-9);
+  e = error_of("[robot]\nstart = [0, 0, 400]\n");
+  EXPECT_NE(e.find("robot.start"), std::string::npos) << e;
+  EXPECT_NE(e.find("[-360, 360]"), std::string::npos) << e;
+  e = error_of("[robot]\ngoal = [150, 0, 0]\n");
+  EXPECT_NE(e.find("[-100, 100]"), std::string::npos) << e;
   e = error_of("[room]\nx = [5, 4.5]\n");
   EXPECT_NE(e.find("room.x"), std::string::npos) << e;
   e = error_of("[room]\nfloor = { kind = \"image\", image = \"no-such.png\" }\n");
