@@ -12,7 +12,36 @@
 
 namespace mrnav::ego {
 
-const char* to_string(MotionMethod m) { return m == MotionMethod::Flow ? "flow" : "gradients"; }
+const char* to_string(MotionMethod m) {
+  switch (m) {
+    case MotionMethod::Flow: return "flow";
+    case MotionMethod::TwoView: return "two-view";
+    case MotionMethod::Gradients: return "gradients";
+  }
+  return "?";
+}
+
+EgoEstimate to_ego_estimate(const TwoViewEstimate& t) {
+  EgoEstimate e;
+  e.motion = t.motion;
+  // (t, omega) order; the direction's tangent covariance is not a covariance of t and stays out.
+  e.covariance.bottomRightCorner<3, 3>() = t.covariance.topLeftCorner<3, 3>();
+  e.residual = t.sigma_px;
+  e.sigma = t.sigma_px;
+  e.inlier_share = t.inlier_share;
+  e.valid_share = 1.0;
+  e.passes = t.iterations;
+  e.condition = 1.0;
+  if (t.flags & kTwoViewFewPoints) e.flags |= kFlagFewPixels;
+  if (t.flags & kTwoViewNoInit) e.flags |= kFlagIllConditioned;
+  if (!t.has_direction()) e.flags |= kFlagNoTranslation;
+  if (t.flags & kTwoViewNotConverged) e.flags |= kFlagNotConverged;
+  if (!e.degenerate()) {
+    e.rotation_confidence = t.inlier_share;
+    e.confidence = t.has_direction() ? t.inlier_share : 0.0;
+  }
+  return e;
+}
 
 const char* to_string(ScaleSource s) {
   switch (s) {
@@ -170,9 +199,10 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push_pair(const ImageF* fram
   t0 = monotonic_ns();
   int64_t c0 = cpu_ns();
   const bool has_flow = extras.has_flow();
-  const bool flow_used = params_.method == MotionMethod::Flow && has_flow;
+  const bool two_view_used = params_.method == MotionMethod::TwoView && has_flow;
+  const bool flow_used = (params_.method == MotionMethod::Flow || two_view_used) && has_flow;
   const bool run_gradients = !flow_used || params_.estimate_both;
-  const bool run_flow = has_flow && (flow_used || params_.estimate_both);
+  const bool run_flow = has_flow && ((flow_used && !two_view_used) || params_.estimate_both);
   ScaleSource basis_scale = scale_of(bases_);
   enum class Source { Static, DepthImage, Fused } source = Source::Static;
   if (extras.depth_a) {
@@ -278,12 +308,26 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push_pair(const ImageF* fram
     }
     res.flow_fit_ms = ms_since(t0);
     res.flow_fit_cpu_ms = cpu_ms_since(c0);
+    if (two_view_used) {
+      t0 = monotonic_ns();
+      FlowField downloaded;
+      const FlowField* f = extras.flow;
+      if (!f) {
+        downloaded = FlowField(k.width, k.height);
+        gpu::download(ctx_, *extras.flow_u, downloaded.u.data(), downloaded.u.bytes());
+        gpu::download(ctx_, *extras.flow_v, downloaded.v.data(), downloaded.v.bytes());
+        f = &downloaded;
+      }
+      res.two_view_detail = estimate_two_view(*f, k, params_.two_view);
+      res.two_view = to_ego_estimate(*res.two_view_detail);
+      res.two_view_ms = ms_since(t0);
+    }
   }
 
-  res.method = flow_used ? MotionMethod::Flow : MotionMethod::Gradients;
+  res.method = two_view_used ? MotionMethod::TwoView : flow_used ? MotionMethod::Flow : MotionMethod::Gradients;
   const EgoEstimate& chosen = res.used();
   res.motion = chosen.motion;
-  res.scale = basis_scale;
+  res.scale = res.method == MotionMethod::TwoView ? ScaleSource::None : basis_scale;
   const bool observable = !(chosen.flags & kFlagNoTranslation) && !chosen.degenerate();
   if (extras.distance && observable) {
     res.motion.translation = chosen.translation_dir() * *extras.distance;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <sstream>
 
 #include <fmt/core.h>
@@ -108,6 +109,95 @@ ImageF read_depth_metres(const fs::path& path, double scale) {
   return f;
 }
 
+Intrinsics read_intrinsics_txt(const fs::path& path) {
+  const std::string text = io::read_text(path);
+  std::istringstream in(text);
+  std::string line;
+  int line_no = 0;
+  Intrinsics k;
+  std::map<std::string, double> v;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (const auto hash = line.find('#'); hash != std::string::npos) line.erase(hash);
+    std::istringstream ls(line);
+    std::string key, value, extra;
+    if (!(ls >> key)) continue;
+    if (!(ls >> value) || (ls >> extra))
+      throw InputError(fmt::format("{}:{}: expected `key value`", path.string(), line_no));
+    char* end = nullptr;
+    const double d = std::strtod(value.c_str(), &end);
+    if (end != value.c_str() + value.size() || !std::isfinite(d))
+      throw InputError(fmt::format("{}:{}: '{}' is not a number", path.string(), line_no, value));
+    v[key] = d;
+  }
+  for (const char* key : {"width", "height", "fx", "fy", "cx", "cy"})
+    if (!v.count(key)) throw InputError(fmt::format("{}: no `{}`", path.string(), key));
+  k.width = int(v["width"]), k.height = int(v["height"]);
+  k.fx = v["fx"], k.fy = v["fy"], k.cx = v["cx"], k.cy = v["cy"];
+  if (!(k.fx > 0) || !(k.fy > 0) || k.width <= 0 || k.height <= 0)
+    throw InputError(fmt::format("{}: focal lengths and size must be positive", path.string()));
+  const char* names[2][5] = {{"k1", "k2", "p1", "p2", "k3"}, {"d0", "d1", "d2", "d3", "d4"}};
+  for (const auto& set : names)
+    for (int i = 0; i < 5; ++i)
+      if (v.count(set[i])) k.distortion[size_t(i)] = v[set[i]];
+  return k;
+}
+
+namespace {
+
+// The frames of a recorded folder, and their ground truth (matched by time stamp, else in order).
+void read_recorded(Sequence& s, const fs::path& dir, std::vector<fs::path>& files,
+                   std::vector<Eigen::Isometry3d>& poses) {
+  std::error_code ec;
+  fs::path images;
+  for (const char* sub : {"image_0", "rgb", "images"})
+    if (fs::is_directory(dir / sub, ec)) {
+      images = dir / sub;
+      break;
+    }
+  if (images.empty()) throw InputError(fmt::format("{}: intrinsics.txt but no image_0/, rgb/ or images/", dir.string()));
+  for (const auto& e : fs::directory_iterator(images, ec))
+    if (e.path().extension() == ".png") files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  if (files.size() < 2) throw InputError(fmt::format("{}: fewer than two PNG frames", images.string()));
+  (void)s;
+  const fs::path gt = dir / "groundtruth.txt";
+  if (!fs::exists(gt, ec)) return;
+  const auto rows = read_rows(gt);
+  std::vector<double> times;
+  std::vector<Eigen::Isometry3d> all;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    if (rows[i].size() != 8)
+      throw InputError(fmt::format("{}: pose {} has {} numbers, expected 8 (t tx ty tz qx qy qz qw)", gt.string(),
+                                   i + 1, rows[i].size()));
+    times.push_back(rows[i][0]);
+    all.push_back(pose_from(rows[i], 1, gt, i));
+  }
+  // By time stamp: every frame's name is a time with a ground-truth row within 20 ms.
+  std::vector<Eigen::Isometry3d> by_time;
+  for (const auto& f : files) {
+    const std::string stem = f.stem().string();
+    char* end = nullptr;
+    const double t = std::strtod(stem.c_str(), &end);
+    if (end != stem.c_str() + stem.size()) break;
+    size_t best = 0;
+    for (size_t i = 1; i < times.size(); ++i)
+      if (std::abs(times[i] - t) < std::abs(times[best] - t)) best = i;
+    if (times.empty() || !(std::abs(times[best] - t) <= 0.02)) break;
+    by_time.push_back(all[best]);
+  }
+  if (by_time.size() == files.size()) {
+    poses = std::move(by_time);
+  } else if (all.size() == files.size()) {
+    poses = std::move(all);
+  } else {
+    throw InputError(fmt::format("{}: {} poses for {} frames, and the frame names are not its time stamps",
+                                 gt.string(), all.size(), files.size()));
+  }
+}
+
+}  // namespace
+
 Sequence read_sequence(const fs::path& dir, const std::optional<Intrinsics>& intrinsics, double depth_scale) {
   Sequence s;
   s.dir_ = dir;
@@ -148,19 +238,29 @@ Sequence read_sequence(const fs::path& dir, const std::optional<Intrinsics>& int
       if (!(depth_scale > 0) && s.camera_.depth_scale > 0) s.depth_scale_ = 1.0 / s.camera_.depth_scale;
       s.has_mount_ = true;
     }
+  } else if (fs::exists(dir / "intrinsics.txt", ec)) {
+    s.layout_ = Sequence::Layout::Recorded;
+    read_recorded(s, dir, s.files_, s.poses_);
+    s.frames_ = static_cast<int>(s.files_.size());
+    s.camera_.intrinsics = read_intrinsics_txt(dir / "intrinsics.txt");
+    s.has_mount_ = false;
   } else {
-    throw InputError(fmt::format("{}: neither a rendered sequence (frames/, poses.txt, camera.toml) nor an RGB-D pair "
-                                 "(img_prev.png, img_curr.png)",
+    throw InputError(fmt::format("{}: neither a rendered sequence (frames/, poses.txt, camera.toml), an RGB-D pair "
+                                 "(img_prev.png, img_curr.png) nor a recorded folder (intrinsics.txt, image_0/ or rgb/)",
                                  dir.string()));
   }
   if (intrinsics) {
     s.camera_.intrinsics = *intrinsics;
-  } else if (!s.has_mount_) {
+  } else if (!s.has_mount_ && s.layout_ != Sequence::Layout::Recorded) {
     throw InputError(fmt::format("{}: no camera.toml; give the intrinsics (--intrinsics or --camera)", dir.string()));
   }
   const ImageF f0 = s.frame(0);
   auto& k = s.camera_.intrinsics;
-  if (!s.has_mount_ || intrinsics) {
+  if (s.layout_ == Sequence::Layout::Recorded && !intrinsics) {
+    if (k.width != f0.width() || k.height != f0.height())
+      throw InputError(fmt::format("{}: frames are {}x{} but intrinsics.txt says {}x{}", dir.string(), f0.width(),
+                                   f0.height(), k.width, k.height));
+  } else if (!s.has_mount_ || intrinsics) {
     k.width = f0.width(), k.height = f0.height();
   } else if (k.width != f0.width() || k.height != f0.height()) {
     throw InputError(fmt::format("{}: frames are {}x{} but camera.toml says {}x{}", dir.string(), f0.width(),
@@ -171,6 +271,7 @@ Sequence read_sequence(const fs::path& dir, const std::optional<Intrinsics>& int
 
 fs::path Sequence::frame_path(int i) const {
   if (layout_ == Layout::RgbdPair) return dir_ / (i == 0 ? "img_prev.png" : "img_curr.png");
+  if (layout_ == Layout::Recorded) return files_.at(size_t(i));
   return numbered(dir_, "frames", i, "png");
 }
 
@@ -215,6 +316,11 @@ FlowField Sequence::flow(int i) const {
 Motion Sequence::motion(int i) const {
   if (poses_.empty()) throw InputError(fmt::format("{}: no ground-truth poses", dir_.string()));
   return Motion::between(poses_[size_t(i)], poses_[size_t(i) + 1]);
+}
+
+Motion Sequence::motion(int i, int j) const {
+  if (poses_.empty()) throw InputError(fmt::format("{}: no ground-truth poses", dir_.string()));
+  return Motion::between(poses_.at(size_t(i)), poses_.at(size_t(j)));
 }
 
 std::optional<double> Sequence::odometry_distance(int i) const {

@@ -1,5 +1,6 @@
 // mrnav ego: egomotion (and translational flow, inverse depth) for a frame pair or over a sequence, with
-// the errors against ground truth where it exists; mrnav bench ego: the stage's speed.
+// the errors against ground truth where it exists; mrnav bench ego-kernels: the stage's speed (the
+// accuracy bench, mrnav bench ego, is cmd_bench_ego.cpp).
 #include <algorithm>
 #include <ctime>
 #include <map>
@@ -16,9 +17,11 @@
 #include "mrnav/core/io.hpp"
 #include "mrnav/core/stats.hpp"
 #include "mrnav/core/time.hpp"
+#include "mrnav/ego/evaluation.hpp"
 #include "mrnav/ego/pipeline.hpp"
 #include "mrnav/ego/sequence.hpp"
 #include "mrnav/vision/ref.hpp"
+#include "mrnav/vision/tvl1.hpp"
 
 namespace mrnav::cli {
 namespace {
@@ -88,7 +91,7 @@ Bases bases_for(const CameraOptions& o, const CameraFile& c, bool has_mount) {
 }
 
 struct PipelineOptions {
-  std::string method = "flow";
+  std::string method = "two-view";
   int finest_level = 0;
   int iterations = 0;  // 0: the defaults (gradients 3, flow fit 2 per warm-started pair)
   int stride = 2;
@@ -100,9 +103,10 @@ struct PipelineOptions {
 };
 
 void add_pipeline_options(CLI::App& cmd, PipelineOptions& o) {
-  cmd.add_option("--method", o.method, "motion that drives the depth stage: flow (the fit to the flow; gradients "
-                                       "when there is no flow) or gradients")
-      ->check(CLI::IsMember({"gradients", "flow"}))
+  cmd.add_option("--method", o.method, "motion that drives the depth stage: two-view (robust, depth-free, from the "
+                                       "flow), flow (the paper's fit to the flow) or gradients (the paper's "
+                                       "photometric estimate); the flow methods fall back to gradients without a flow")
+      ->check(CLI::IsMember({"two-view", "gradients", "flow"}))
       ->capture_default_str();
   cmd.add_option("--finest-level", o.finest_level, "gradient estimate stops at this pyramid level")
       ->capture_default_str();
@@ -122,7 +126,9 @@ void add_pipeline_options(CLI::App& cmd, PipelineOptions& o) {
 
 PipelineParams pipeline_params(const PipelineOptions& o) {
   PipelineParams p;
-  p.method = o.method == "flow" ? MotionMethod::Flow : MotionMethod::Gradients;
+  p.method = o.method == "flow"       ? MotionMethod::Flow
+             : o.method == "two-view" ? MotionMethod::TwoView
+                                      : MotionMethod::Gradients;
   if (o.iterations < 0 || o.iterations > 100) throw InputError("--iterations must be in [0, 100]");
   if (o.finest_level < 0) throw InputError("--finest-level must be >= 0");
   if (o.stride < 1 || o.stride > 8 || o.fit_stride < 1 || o.fit_stride > 8) throw InputError("strides must be in [1, 8]");
@@ -154,6 +160,8 @@ struct EgoOptions {
   std::string depth;
   double depth_scale = 1000.0;
   std::string flow;
+  bool no_flow = false;
+  int gap = 1;
   bool json = false;
   // sequence mode
   std::string flow_source = "auto";
@@ -171,8 +179,22 @@ json pair_json(const PairResult& r, const Bases& bases) {
   if (r.scale != ScaleSource::None && !(chosen.flags & kFlagNoTranslation)) j["translation_m"] = vec(r.motion.translation);
   if (r.gradients) j["estimates"]["gradients"] = estimate_json(*r.gradients);
   if (r.flow) j["estimates"]["flow"] = estimate_json(*r.flow);
+  if (r.two_view_detail) {
+    const TwoViewEstimate& t = *r.two_view_detail;
+    json tj = estimate_json(*r.two_view);
+    tj["translation_dir"] = vec(t.motion.translation);  // the essential fit's, also when flagged
+    tj["flags"] = t.flag_names();
+    tj["sigma_px"] = t.sigma_px;
+    tj["rotation_only_px"] = t.rotation_only_px;
+    tj["homography_px"] = t.homography_px;
+    tj["rotation_sigma_deg"] = t.rotation_sigma_deg;
+    tj["direction_sigma_deg"] = t.direction_sigma_deg;
+    tj["points"] = t.points;
+    j["estimates"]["two_view"] = tj;
+  }
   j["bases"] = fmt::format("{}: {}", to_string(bases.source), bases.description);
-  j["timing_ms"] = {{"egomotion", r.ego_ms}, {"flow_fit", r.flow_fit_ms}, {"depth", r.depth_ms}};
+  j["timing_ms"] = {{"egomotion", r.ego_ms}, {"flow_fit", r.flow_fit_ms}, {"two_view", r.two_view_ms},
+                    {"depth", r.depth_ms}};
   return j;
 }
 
@@ -193,13 +215,20 @@ int run_pair(const EgoOptions& o) {
                                    a.width(), a.height()));
   }
   std::optional<FlowField> flow;
+  gpu::Context& ctx = context();
+  double flow_ms = 0;
   if (!o.flow.empty()) {
     flow = io::read_flo(o.flow);
     if (flow->width() != a.width() || flow->height() != a.height())
       throw InputError(fmt::format("{}: flow is {}x{}, the images {}x{}", o.flow, flow->width(), flow->height(),
                                    a.width(), a.height()));
+  } else if (!o.no_flow) {
+    // No flow given: TV-L1 of the quality preset, as `mrnav flow` computes it.
+    vision::TvL1Pair tvl1(ctx, a.width(), a.height(), vision::TvL1Params::preset("quality"));
+    const int64_t t0 = monotonic_ns();
+    flow = tvl1.run(a, b).flow;
+    flow_ms = ns_to_ms(monotonic_ns() - t0);
   }
-  gpu::Context& ctx = context();
   const vision::ImageOps ops(ctx);
   EgoPipeline pipe(ctx, ops, cam, bases, pipeline_params(o.pipeline));
   if (auto r = pipe.push(a); !r) throw Error(r.error().what);
@@ -209,7 +238,9 @@ int run_pair(const EgoOptions& o) {
   auto r = pipe.push(b, extras);
   if (!r) throw Error(r.error().what);
   const PairResult& res = **r;
-  const json j = pair_json(res, bases);
+  json j = pair_json(res, bases);
+  j["flow_source"] = !o.flow.empty() ? o.flow : flow ? "TV-L1 quality preset" : "none";
+  j["timing_ms"]["tvl1"] = flow_ms;
   if (o.json) {
     print_json(j.dump());
   } else {
@@ -225,12 +256,16 @@ int run_pair(const EgoOptions& o) {
     fmt::print("\nmethod {}, residual {:.3g}, condition {:.3g}, confidence {:.2f}{}{}\n", to_string(res.method),
                e.residual, e.condition, e.confidence, e.flags ? ", flags: " : "",
                fmt::format("{}", fmt::join(e.flag_names(), " ")));
-    if (res.flow && res.gradients) {
-      const EgoEstimate& other = res.method == MotionMethod::Flow ? *res.gradients : *res.flow;
-      fmt::print("{}: rotation {:.4f} deg, confidence {:.2f}\n",
-                 res.method == MotionMethod::Flow ? "gradients" : "flow fit", rad2deg(other.motion.rotation.norm()),
-                 other.confidence);
-    }
+    if (res.two_view_detail)
+      fmt::print("two-view: Sampson sigma {:.3f} px (rotation-only {:.3f}, homography {:.3f}), rotation sigma {:.4f} "
+                 "deg, direction sigma {:.2f} deg, {} points\n",
+                 res.two_view_detail->sigma_px, res.two_view_detail->rotation_only_px,
+                 res.two_view_detail->homography_px, res.two_view_detail->rotation_sigma_deg,
+                 res.two_view_detail->direction_sigma_deg, res.two_view_detail->points);
+    for (const auto& [name, other] : {std::pair{"gradients", &res.gradients}, std::pair{"flow fit", &res.flow}})
+      if (*other && &**other != &e)
+        fmt::print("{}: rotation {:.4f} deg, confidence {:.2f}\n", name, rad2deg((*other)->motion.rotation.norm()),
+                   (*other)->confidence);
   }
   return res.used().degenerate() ? kExitFailed : kExitOk;
 }
@@ -252,19 +287,97 @@ json summary(const std::vector<double>& v) {
           {"max", *std::max_element(v.begin(), v.end())}, {"n", v.size()}};
 }
 
+json error_json(const ErrorStats& s) {
+  return {{"rmse", s.rmse}, {"mean", s.mean}, {"median", s.median}, {"std", s.std},
+          {"min", s.min},   {"max", s.max},   {"n", s.n}};
+}
+
+// A recorded folder or an RGB-D pair (real video): pairs (i, i + gap), each with the TV-L1 flow of the
+// quality preset and the pipeline from a fresh start (the pairs overlap, so they are no stream); per pair
+// the errors of the motion used, then the relative pose error over the pairs as evo_rpe reports it.
+int run_real(const EgoOptions& o, const Sequence& seq, const CameraFile& cam, const Bases& bases) {
+  if (o.gap < 1) throw InputError("--gap must be at least 1");
+  const int frames = o.max_frames > 0 ? std::min(o.max_frames, seq.frames()) : seq.frames();
+  if (o.gap >= frames) throw InputError(fmt::format("{}: no pair {} frames apart", o.sequence, o.gap));
+  const auto& k = cam.intrinsics;
+  gpu::Context& ctx = context();
+  const vision::ImageOps ops(ctx);
+  PipelineParams pp = pipeline_params(o.pipeline);
+  pp.estimate_both = false;
+  EgoPipeline pipe(ctx, ops, cam, bases, pp);
+  vision::TvL1Pair tvl1(ctx, k.width, k.height, vision::TvL1Params::preset("quality"));
+  std::vector<double> rot, dir, rpe_t, rpe_r, ms;
+  int flagged = 0;
+  json pairs = json::array();
+  for (int i = 0; i + o.gap < frames; ++i) {
+    const int jdx = i + o.gap;
+    const ImageF a = seq.frame(i), b = seq.frame(jdx);
+    const int64_t t0 = monotonic_ns();
+    const FlowField flow = tvl1.run(a, b).flow;
+    pipe.reset();
+    if (auto r = pipe.push(a); !r) throw Error(r.error().what);
+    PairExtras ex;
+    ex.flow = &flow;
+    auto r = pipe.push(b, ex);
+    if (!r) throw Error(r.error().what);
+    ms.push_back(ns_to_ms(monotonic_ns() - t0));
+    const PairResult& res = **r;
+    const EgoEstimate& e = res.used();
+    // The direction as estimated, also where it is flagged (two-view keeps the essential fit's).
+    Motion m = e.motion;
+    if (res.two_view_detail) m.translation = res.two_view_detail->motion.translation;
+    json pj = {{"a", i}, {"b", jdx}, {"method", to_string(res.method)}, {"flags", e.flag_names()},
+               {"rotation_deg", rad2deg(m.rotation.norm())}, {"translation_dir", vec(m.translation.normalized())}};
+    if (res.two_view_detail) pj["flags"] = res.two_view_detail->flag_names();
+    flagged += !pj["flags"].empty();
+    if (seq.has_poses()) {
+      const PairError pe = pair_error(m, seq.motion(i, jdx));
+      rot.push_back(pe.rotation_deg), dir.push_back(pe.direction_deg);
+      rpe_t.push_back(pe.rpe_translation), rpe_r.push_back(pe.rpe_rotation_deg);
+      pj["rotation_error_deg"] = pe.rotation_deg;
+      pj["direction_error_deg"] = pe.direction_deg;
+    }
+    if (!o.json)
+      fmt::print("pair {:3d}-{:3d}: {} rotation {:.4f} deg{}{}\n", i, jdx, to_string(res.method),
+                 rad2deg(m.rotation.norm()),
+                 seq.has_poses() ? fmt::format(" (error {:.4f} deg), direction error {:.3f} deg", rot.back(), dir.back())
+                                 : "",
+                 pj["flags"].empty() ? "" : fmt::format(" [{}]", fmt::join(pj["flags"].get<std::vector<std::string>>(), " ")));
+    pairs.push_back(pj);
+  }
+  json j;
+  j["sequence"] = o.sequence;
+  j["size"] = fmt::format("{}x{}", k.width, k.height);
+  j["gap"] = o.gap;
+  j["method"] = o.pipeline.method;
+  j["flow_source"] = "TV-L1 quality preset";
+  j["pairs"] = pairs.size();
+  j["flagged"] = flagged;
+  j["ms_per_pair"] = stats::median(ms);
+  if (seq.has_poses()) {
+    j["rotation_error_deg"] = error_json(error_stats(rot));
+    j["translation_dir_error_deg"] = error_json(error_stats(dir));
+    // evo_rpe, delta = gap frames: translation part (metres, the estimate given the true length) and angle.
+    j["rpe"] = {{"delta_frames", o.gap},
+                {"translation_m", error_json(error_stats(rpe_t))},
+                {"rotation_deg", error_json(error_stats(rpe_r))}};
+  }
+  if (o.json) {
+    j["per_pair"] = pairs;
+    print_json(j.dump());
+  } else {
+    fmt::print("{}\n", j.dump(2));
+  }
+  return kExitOk;
+}
+
 int run_sequence(const EgoOptions& o) {
   std::optional<Intrinsics> k;
   bool has_mount = false;
   // The camera: the sequence's camera.toml unless --camera / --intrinsics override it.
   Sequence seq = [&] {
     if (!o.camera.camera_file.empty() || !o.camera.intrinsics.empty()) {
-      const ImageF f0 = [&] {
-        std::error_code ec;
-        const auto p = std::filesystem::exists(std::filesystem::path(o.sequence) / "img_prev.png", ec)
-                           ? std::filesystem::path(o.sequence) / "img_prev.png"
-                           : std::filesystem::path(o.sequence) / "frames" / "000000.png";
-        return read_grey_float(p);
-      }();
+      const ImageF f0 = read_grey_float(read_sequence(o.sequence, Intrinsics{.fx = 1, .fy = 1}).frame_path(0));
       const CameraFile c = camera_for(o.camera, f0.width(), f0.height(), has_mount);
       k = c.intrinsics;
     }
@@ -277,6 +390,8 @@ int run_sequence(const EgoOptions& o) {
   }
   has_mount = has_mount || seq.has_mount();
   const Bases bases = bases_for(o.camera, cam, has_mount);
+  if (seq.layout() == Sequence::Layout::Recorded || (seq.layout() == Sequence::Layout::RgbdPair && !o.use_depth))
+    return run_real(o, seq, cam, bases);
   const int frames = o.max_frames > 0 ? std::min(o.max_frames, seq.frames()) : seq.frames();
   const bool gt_flow = o.flow_source == "gt" || (o.flow_source == "auto" && seq.has_flow(0));
   if (o.flow_source == "gt" && !seq.has_flow(0))
@@ -285,7 +400,7 @@ int run_sequence(const EgoOptions& o) {
   gpu::Context& ctx = context();
   const vision::ImageOps ops(ctx);
   EgoPipeline pipe(ctx, ops, cam, bases, pipeline_params(o.pipeline));
-  Errors grad, flow;
+  Errors grad, flow, two;
   std::vector<double> ego_ms, depth_ms, fit_ms, pyr_ms, ego_cpu, depth_cpu, fit_cpu;
   std::vector<DepthError> depth_errors;  // per pair after the fusion has run fusion_frames pairs
   std::optional<DepthError> depth_at_n;
@@ -318,6 +433,7 @@ int run_sequence(const EgoOptions& o) {
       const Motion truth = seq.motion(i - 1);
       if (res.gradients) grad.add(*res.gradients, truth);
       if (res.flow) flow.add(*res.flow, truth);
+      if (res.two_view) two.add(*res.two_view, truth);
     }
     if (ex.flow && seq.has_depth(i - 1) && i >= o.fusion_frames) {
       const DepthError e = depth_error(pipe.depth().fused_depth(), subsample(seq.depth(i - 1), pipe.depth_stride()), false);
@@ -343,8 +459,10 @@ int run_sequence(const EgoOptions& o) {
   j["scale_source"] = scale;
   j["flow_source"] = gt_flow ? "ground truth (flow/*.flo)" : "none";
   j["depth_basis"] = o.use_depth ? "depth images" : (o.pipeline.no_fused_basis ? "static bases" : "fused depth");
-  j["rotation_error_deg"] = {{"gradients", summary(grad.rotation_deg)}, {"flow", summary(flow.rotation_deg)}};
-  j["translation_dir_error_deg"] = {{"gradients", summary(grad.direction_deg)}, {"flow", summary(flow.direction_deg)}};
+  j["rotation_error_deg"] = {{"gradients", summary(grad.rotation_deg)}, {"flow", summary(flow.rotation_deg)},
+                             {"two_view", summary(two.rotation_deg)}};
+  j["translation_dir_error_deg"] = {{"gradients", summary(grad.direction_deg)}, {"flow", summary(flow.direction_deg)},
+                                    {"two_view", summary(two.direction_deg)}};
   if (!depth_errors.empty()) {
     std::vector<double> ar, w;
     for (const auto& e : depth_errors) ar.push_back(e.abs_rel), w.push_back(e.within_125);
@@ -391,7 +509,10 @@ Runner setup(CLI::App& cmd) {
   cmd.add_option("--depth", o->depth, "depth image of A (16-bit): translational basis instead of the bases");
   cmd.add_option("--depth-scale", o->depth_scale, "depth image units per metre (1000: millimetres; TUM: 5000)")
       ->capture_default_str();
-  cmd.add_option("--flow", o->flow, "flow A -> B (.flo) for the flow fit and the depth stage");
+  cmd.add_option("--flow", o->flow, "flow A -> B (.flo) for the flow fit and the depth stage (default: TV-L1 of "
+                                    "the quality preset, computed here)");
+  cmd.add_flag("--no-flow", o->no_flow, "pair: no flow at all (the gradient estimate alone)");
+  cmd.add_option("--gap", o->gap, "recorded sequence: pairs (i, i + gap)")->capture_default_str();
   cmd.add_option("--flow-source", o->flow_source, "sequence: auto (flow/*.flo when present), gt or none")
       ->check(CLI::IsMember({"auto", "gt", "none"}))
       ->capture_default_str();
@@ -418,7 +539,7 @@ Register reg(nullptr, "ego", "Egomotion from basis flows, translational flow and
 }  // namespace
 }  // namespace mrnav::cli
 
-// ---- mrnav bench ego --------------------------------------------------------------------------------
+// ---- mrnav bench ego-kernels ------------------------------------------------------------------------
 namespace mrnav::cli {
 namespace {
 
@@ -662,7 +783,7 @@ Runner bench_setup(CLI::App& cmd) {
   return [o] { return run_bench(*o); };
 }
 
-Register bench_reg("bench", "ego", "Egomotion + rotational subtraction + inverse depth: kernels and the stage per pair",
+Register bench_reg("bench", "ego-kernels", "Egomotion + rotational subtraction + inverse depth: kernels and the stage per pair",
                    bench_setup);
 
 }  // namespace

@@ -33,7 +33,7 @@ struct EgoParams {
   double min_texture = 1.0;        // mean |grad I_A|^2 (grey levels^2) below which A has no usable texture
   double min_valid_share = 0.1;    // share of pixels that must take part
   // Workgroups of a reduction pass; 0: automatic (16 on a CPU device, where every workgroup's shared-
-  // memory tree costs more than its pixels (`mrnav bench ego`), 256 on a GPU).
+  // memory tree costs more than its pixels (`mrnav bench ego-kernels`), 256 on a GPU).
   int max_groups = 0;
   int stride = 2;                  // pixel stride at the finest level used (2: a quarter of the pixels)
   bool esm = true;                 // gradients: average of grad I_A and grad I_B warped (else I_A's alone)

@@ -26,13 +26,19 @@
 #include "mrnav/ego/depth.hpp"
 #include "mrnav/ego/egomotion.hpp"
 #include "mrnav/ego/pyramid.hpp"
+#include "mrnav/ego/two_view.hpp"
 
 namespace mrnav::ego {
 
-enum class MotionMethod { Gradients, Flow };
+// Gradients and Flow: the paper's basis-flow estimators (egomotion.hpp); TwoView: the robust depth-free
+// two-view estimate from the flow (two_view.hpp), on the CPU, which needs no translational basis.
+enum class MotionMethod { Gradients, Flow, TwoView };
 enum class ScaleSource { None, Prior, Learned, Depth, Odometry };
 const char* to_string(MotionMethod m);
 const char* to_string(ScaleSource s);
+// A two-view estimate in EgoEstimate's terms: rotation covariance, flags (pure rotation: no_translation),
+// confidence = the share of inlier weight (0 for the translation when there is no direction).
+EgoEstimate to_ego_estimate(const TwoViewEstimate& t);
 
 struct PipelineParams {
   EgoParams gradients;            // the gradient-based estimate
@@ -54,6 +60,7 @@ struct PipelineParams {
   bool warm_start = true;         // start each estimate from the previous pair's motion
   int cold_iterations = 6;        // passes per level of a pair without a warm start (the first of a stream)
   int epipolar_passes = 2;        // depth-free refinement of the flow fit (0: none; not with a depth image)
+  TwoViewParams two_view;         // method TwoView (on the full-resolution flow)
 };
 
 struct PairExtras {
@@ -71,7 +78,11 @@ struct PairExtras {
 struct PairResult {
   std::optional<EgoEstimate> gradients;
   std::optional<EgoEstimate> flow;
-  const EgoEstimate& used() const { return method == MotionMethod::Flow ? *flow : *gradients; }
+  std::optional<EgoEstimate> two_view;         // method TwoView: the estimate in EgoEstimate's terms ...
+  std::optional<TwoViewEstimate> two_view_detail;  // ... and in full
+  const EgoEstimate& used() const {
+    return method == MotionMethod::Flow ? *flow : method == MotionMethod::TwoView ? *two_view : *gradients;
+  }
   Motion motion;                 // the motion used (the chosen estimate, scaled)
   MotionMethod method = MotionMethod::Gradients;
   ScaleSource scale = ScaleSource::None;
@@ -79,7 +90,7 @@ struct PairResult {
   // Wall-clock milliseconds (CPU and GPU together): egomotion (basis reduction, gradient passes), the
   // flow fit, the depth stage (subtraction, inverse depth, fusion, outputs, propagation), and the
   // pyramid of the new frame (which the flow builds anyway in the full pipeline).
-  double ego_ms = 0, flow_fit_ms = 0, depth_ms = 0, pyramid_ms = 0;
+  double ego_ms = 0, flow_fit_ms = 0, depth_ms = 0, pyramid_ms = 0, two_view_ms = 0;
   // The same as CPU time of the whole process (every thread, lavapipe's workers included): a figure that
   // does not grow when other jobs share the machine; on an idle N-core machine wall ~ CPU / N at best.
   double ego_cpu_ms = 0, flow_fit_cpu_ms = 0, depth_cpu_ms = 0;

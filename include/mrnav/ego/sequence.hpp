@@ -6,7 +6,12 @@
 //    (`t x y theta`: the robot's odometry, metres and radians) and camera.toml (with an optional
 //    `depth_scale`, metres per depth unit, default 0.001);
 //  - an RGB-D pair in the layout of ../shared/data/rgbd/tum-fr1-desk-a: img_prev.png, img_curr.png,
-//    dep_prev.png (16-bit, metres * 5000), pose_prev.txt and pose_curr.txt (`tx ty tz qx qy qz qw`).
+//    dep_prev.png (16-bit, metres * 5000), pose_prev.txt and pose_curr.txt (`tx ty tz qx qy qz qw`);
+//  - a recorded image folder in the layout of ../shared/data/seq/* (KITTI, TUM): the frames as PNGs in
+//    image_0/, rgb/ or images/ (in name order), intrinsics.txt (`key value` lines: width, height, fx, fy,
+//    cx, cy and optionally k1 k2 p1 p2 k3 or d0..d4; other keys ignored) and optionally groundtruth.txt
+//    (TUM with timestamps, world from camera), matched to the frames by the timestamp in the file name
+//    (within 20 ms) or, failing that, one row per frame in order.
 // Every reader throws InputError naming the file and what is wrong with it.
 #include <filesystem>
 #include <optional>
@@ -23,7 +28,7 @@ namespace mrnav::ego {
 
 class Sequence {
  public:
-  enum class Layout { Render, RgbdPair };
+  enum class Layout { Render, RgbdPair, Recorded };
 
   Layout layout() const { return layout_; }
   const std::filesystem::path& dir() const { return dir_; }
@@ -40,6 +45,7 @@ class Sequence {
   ImageF depth(int i) const;         // metres, 0 = no reading
   FlowField flow(int i) const;       // exact flow i -> i+1 (render layout)
   Motion motion(int i) const;        // ground truth i -> i+1 (requires poses)
+  Motion motion(int i, int j) const; // ground truth i -> j
   const Eigen::Isometry3d& pose(int i) const { return poses_[size_t(i)]; }
   // The camera's displacement i -> i+1 from the robot's odometry and the camera mount (metres).
   std::optional<double> odometry_distance(int i) const;
@@ -56,7 +62,11 @@ class Sequence {
   double depth_scale_ = 1000.0;
   std::vector<Eigen::Isometry3d> poses_;
   std::vector<Pose2> odometry_;
+  std::vector<std::filesystem::path> files_;  // the frames of a recorded folder
 };
+
+// intrinsics.txt of a recorded folder (the layout above); InputError naming the file and line.
+Intrinsics read_intrinsics_txt(const std::filesystem::path& path);
 
 // Reads the layout found in `dir`. `intrinsics` overrides (or, for the RGB-D pair, supplies) the camera;
 // its width and height are taken from the frames. depth_scale <= 0: the layout's default.

@@ -1,0 +1,384 @@
+#include "mrnav/ego/two_view.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <optional>
+#include <random>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <opencv2/features2d.hpp>
+
+#include "mrnav/core/log.hpp"
+#include "mrnav/core/stats.hpp"
+#include "mrnav/ego/camera_model.hpp"
+
+namespace mrnav::ego {
+
+std::vector<std::string> TwoViewEstimate::flag_names() const {
+  std::vector<std::string> n;
+  if (flags & kTwoViewFewPoints) n.emplace_back("few_points");
+  if (flags & kTwoViewNoInit) n.emplace_back("no_essential");
+  if (flags & kTwoViewPureRotation) n.emplace_back("pure_rotation");
+  if (flags & kTwoViewStill) n.emplace_back("standing_still");
+  if (flags & kTwoViewPlanar) n.emplace_back("planar_scene");
+  if (flags & kTwoViewNotConverged) n.emplace_back("not_converged");
+  return n;
+}
+
+namespace {
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
+}
+
+// Two unit vectors spanning the tangent plane of the unit sphere at t.
+Eigen::Matrix<double, 3, 2> tangent_basis(const Eigen::Vector3d& t) {
+  const Eigen::Vector3d helper = std::abs(t.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  Eigen::Matrix<double, 3, 2> b;
+  b.col(0) = t.cross(helper).normalized();
+  b.col(1) = t.cross(b.col(0)).normalized();
+  return b;
+}
+
+double sampson(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Eigen::Matrix3d& e) {
+  const Eigen::Vector3d ha(a.x(), a.y(), 1.0), hb(b.x(), b.y(), 1.0);
+  const Eigen::Vector3d eb = e * hb, eta = e.transpose() * ha;
+  const double d2 = eb.x() * eb.x() + eb.y() * eb.y() + eta.x() * eta.x() + eta.y() * eta.y();
+  return d2 > 0 ? ha.dot(eb) / std::sqrt(d2) : 0.0;
+}
+
+// Robust scale of zero-mean residuals: 1.4826 x the median absolute value (the Gaussian's sigma).
+double mad_sigma(const Eigen::VectorXd& r) {
+  std::vector<double> a(size_t(r.size()));
+  for (Eigen::Index i = 0; i < r.size(); ++i) a[size_t(i)] = std::abs(r(i));
+  return a.empty() ? 0.0 : 1.4826 * stats::median(std::move(a));
+}
+
+// Result of one robust fit: the state, its scale and the normal matrix of the last pass.
+template <class State>
+struct FitResult {
+  State state;
+  double sigma = 0;
+  Eigen::MatrixXd normal;  // J^T W J at the solution
+  Eigen::MatrixXd spread;  // sum (w r)^2 J^T J: the sandwich's meat (see covariance())
+  double weight_share = 0;
+  int iterations = 0;
+  bool converged = false;
+};
+
+// Iteratively reweighted Levenberg-Marquardt on Cauchy weights: each pass takes the scale from the
+// current residuals (MAD, floored), the weights from it, a numerical Jacobian (central differences, the
+// residuals are cheap) and a damped Gauss-Newton step accepted only when it lowers the Cauchy cost at that
+// scale. `residuals(state)` returns every residual; `retract(state, delta)` applies a step of P parameters.
+// The sandwich (Huber) covariance of an M-estimate, H^-1 (sum (w r)^2 J^T J) H^-1: with no outliers it is
+// sigma^2 H^-1, and down-weighted correspondences add what they do (tests/ego/test_two_view.cpp checks
+// the errors against it).
+template <class State>
+Eigen::MatrixXd covariance(const FitResult<State>& f) {
+  const Eigen::MatrixXd hinv = f.normal.ldlt().solve(Eigen::MatrixXd::Identity(f.normal.rows(), f.normal.cols()));
+  return hinv * f.spread * hinv;
+}
+
+template <class State, class Residuals, class Retract>
+FitResult<State> robust_fit(State state, int params, const Residuals& residuals, const Retract& retract,
+                            int iterations, double cauchy_c, double min_sigma) {
+  FitResult<State> out;
+  double lambda = 1e-4;
+  constexpr double kStep = 1e-6;
+  auto cost = [&](const Eigen::VectorXd& r, double c) {
+    double s = 0;
+    for (Eigen::Index i = 0; i < r.size(); ++i) s += std::log1p((r(i) / c) * (r(i) / c));
+    return s;
+  };
+  Eigen::VectorXd r = residuals(state);
+  for (int it = 0; it < iterations; ++it) {
+    out.iterations = it + 1;
+    const double sigma = std::max(mad_sigma(r), min_sigma);
+    const double c = cauchy_c * sigma;
+    Eigen::VectorXd w(r.size());
+    for (Eigen::Index i = 0; i < r.size(); ++i) w(i) = 1.0 / (1.0 + (r(i) / c) * (r(i) / c));
+    Eigen::MatrixXd j(r.size(), params);
+    for (int k = 0; k < params; ++k) {
+      Eigen::VectorXd d = Eigen::VectorXd::Zero(params);
+      d(k) = kStep;
+      const Eigen::VectorXd rp = residuals(retract(state, d));
+      d(k) = -kStep;
+      const Eigen::VectorXd rm = residuals(retract(state, d));
+      j.col(k) = (rp - rm) / (2 * kStep);
+    }
+    const Eigen::MatrixXd h = j.transpose() * w.asDiagonal() * j;
+    const Eigen::VectorXd g = j.transpose() * (w.array() * r.array()).matrix();
+    out.normal = h;
+    out.spread = j.transpose() * (w.array() * r.array()).square().matrix().asDiagonal() * j;
+    out.sigma = sigma;
+    out.weight_share = w.sum() / double(std::max<Eigen::Index>(w.size(), 1));
+    const double c0 = cost(r, c);
+    bool accepted = false;
+    Eigen::VectorXd delta;
+    for (int tries = 0; tries < 8 && !accepted; ++tries) {
+      Eigen::MatrixXd hd = h;
+      hd.diagonal() *= 1.0 + lambda;
+      delta = -hd.ldlt().solve(g);
+      if (!delta.allFinite()) break;
+      const State next = retract(state, delta);
+      const Eigen::VectorXd rn = residuals(next);
+      if (cost(rn, c) <= c0) {
+        state = next;
+        r = rn;
+        accepted = true;
+        lambda = std::max(lambda * 0.1, 1e-8);
+      } else {
+        lambda *= 10;
+      }
+    }
+    spdlog::debug("two-view fit pass {}: sigma {:.4g} weight share {:.3f} |step| {:.3g} accepted {} lambda {:.2g}", it,
+                  sigma, out.weight_share, delta.size() ? delta.norm() : 0.0, accepted, lambda);
+    if (!accepted || delta.norm() < 1e-9) {
+      out.converged = true;
+      break;
+    }
+  }
+  out.state = state;
+  return out;
+}
+
+struct EssentialState {
+  Eigen::Matrix3d r;  // R_AB
+  Eigen::Vector3d t;  // unit t_AB
+};
+
+Eigen::VectorXd sampson_residuals(const Correspondences& c, const EssentialState& s) {
+  const Eigen::Matrix3d e = skew(s.t) * s.r;
+  Eigen::VectorXd out(Eigen::Index(c.size()));
+  for (size_t i = 0; i < c.size(); ++i) out(Eigen::Index(i)) = sampson(c.a[i], c.b[i], e);
+  return out;
+}
+
+// Transfer residuals of x_A ~ R x_B (two per correspondence).
+Eigen::VectorXd rotation_residuals(const Correspondences& c, const Eigen::Matrix3d& r) {
+  Eigen::VectorXd out(2 * Eigen::Index(c.size()));
+  for (size_t i = 0; i < c.size(); ++i) {
+    const Eigen::Vector3d p = r * Eigen::Vector3d(c.b[i].x(), c.b[i].y(), 1.0);
+    out(2 * Eigen::Index(i)) = p.x() / p.z() - c.a[i].x();
+    out(2 * Eigen::Index(i) + 1) = p.y() / p.z() - c.a[i].y();
+  }
+  return out;
+}
+
+std::vector<cv::Point2d> to_cv(const std::vector<Eigen::Vector2d>& v, const std::vector<size_t>& idx) {
+  std::vector<cv::Point2d> out;
+  out.reserve(idx.size());
+  for (size_t i : idx) out.emplace_back(v[i].x(), v[i].y());
+  return out;
+}
+
+// The five-point essential matrix (RANSAC or LMedS) and the cheirality check, on normalised points:
+// x_A = R x_B + t with OpenCV's points1 = B, points2 = A.
+std::optional<EssentialState> five_point(const std::vector<cv::Point2d>& pa, const std::vector<cv::Point2d>& pb,
+                                         double threshold, double confidence, bool lmeds, int* inliers = nullptr) {
+  if (pa.size() < 5) return std::nullopt;
+  const cv::Mat k = cv::Mat::eye(3, 3, CV_64F);
+  cv::Mat mask;
+  const cv::Mat e = cv::findEssentialMat(pb, pa, k, lmeds ? cv::LMEDS : cv::RANSAC, confidence, threshold, mask);
+  if (e.rows != 3 || e.cols != 3) return std::nullopt;
+  cv::Mat r, t;
+  const int good = cv::recoverPose(e, pb, pa, k, r, t, mask);
+  if (inliers) *inliers = good;
+  if (good < 5) return std::nullopt;
+  EssentialState s;
+  cv::cv2eigen(r, s.r);
+  Eigen::Vector3d tv;
+  cv::cv2eigen(t, tv);
+  if (!(tv.norm() > 0) || !s.r.allFinite()) return std::nullopt;
+  s.t = tv.normalized();
+  return s;
+}
+
+}  // namespace
+
+double sampson_error(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Motion& m) {
+  return sampson(a, b, skew(m.translation) * m.rotation_matrix());
+}
+
+std::vector<Eigen::Vector2d> undistort_points(std::span<const Eigen::Vector2d> pixels, const Intrinsics& k) {
+  const CameraModel cam(k);
+  std::vector<Eigen::Vector2d> out;
+  out.reserve(pixels.size());
+  for (const auto& p : pixels) {
+    if (!cam.distorted()) {
+      out.emplace_back((p.x() - k.cx) / k.fx, (p.y() - k.cy) / k.fy);
+    } else {
+      const auto n = cam.normalized(p.x(), p.y());
+      out.push_back(n ? *n : Eigen::Vector2d(std::nan(""), std::nan("")));
+    }
+  }
+  return out;
+}
+
+Correspondences flow_correspondences(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p) {
+  const int step = std::max(p.grid_step, 1), border = std::max(p.border, 0);
+  std::vector<Eigen::Vector2d> pa, pb;
+  for (int y = border; y < flow.height() - border; y += step)
+    for (int x = border; x < flow.width() - border; x += step) {
+      const float u = flow.u(x, y), v = flow.v(x, y);
+      if (!flow_known(u, v)) continue;
+      const double bx = x + u, by = y + v;
+      if (bx < 0 || by < 0 || bx > flow.width() - 1 || by > flow.height() - 1) continue;
+      pa.emplace_back(x, y);
+      pb.emplace_back(bx, by);
+    }
+  const auto na = undistort_points(pa, k), nb = undistort_points(pb, k);
+  Correspondences c;
+  for (size_t i = 0; i < na.size(); ++i)
+    if (na[i].allFinite() && nb[i].allFinite()) c.a.push_back(na[i]), c.b.push_back(nb[i]);
+  return c;
+}
+
+TwoViewEstimate estimate_two_view(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p) {
+  return estimate_two_view(flow_correspondences(flow, k, p), 0.5 * (k.fx + k.fy), p);
+}
+
+TwoViewEstimate estimate_two_view(const Correspondences& c, double focal, const TwoViewParams& p) {
+  TwoViewEstimate est;
+  est.points = int(c.size());
+  if (est.points < std::max(p.min_points, 5)) {
+    est.flags |= kTwoViewFewPoints;
+    return est;
+  }
+  const double min_sigma = p.min_sigma_px / focal;
+
+  // The rotation-only model, from the identity: what the flow is without translational parallax.
+  const auto rot_retract = [](const Eigen::Matrix3d& r, const Eigen::VectorXd& d) -> Eigen::Matrix3d {
+    return rotation_from_vector(d.head<3>()) * r;
+  };
+  const auto rot = robust_fit<Eigen::Matrix3d>(
+      Eigen::Matrix3d::Identity(), 3, [&](const Eigen::Matrix3d& r) { return rotation_residuals(c, r); }, rot_retract,
+      p.iterations, p.cauchy_c, min_sigma);
+  // Its per-axis transfer error is comparable with the 1D Sampson error (the distance across the epipolar
+  // line of a point with isotropic noise has the same sigma).
+  est.rotation_only_px = rot.sigma * focal;
+
+  // The initialiser on a random subset (the same subset every run: seeded).
+  std::vector<size_t> idx(c.size());
+  std::iota(idx.begin(), idx.end(), size_t{0});
+  std::mt19937_64 rng(p.seed);
+  if (int(idx.size()) > p.init_points) {
+    std::shuffle(idx.begin(), idx.end(), rng);
+    idx.resize(size_t(p.init_points));
+  }
+  const auto pa = to_cv(c.a, idx), pb = to_cv(c.b, idx);
+  cv::setRNGSeed(int(p.seed & 0x7fffffff));
+  const auto init = five_point(pa, pb, p.ransac_threshold_px / focal, p.ransac_confidence, p.lmeds);
+
+  std::optional<FitResult<EssentialState>> ess;
+  if (init) {
+    est.initial.rotation = rotation_vector(init->r);
+    est.initial.translation = init->t;
+    const auto retract = [](const EssentialState& s, const Eigen::VectorXd& d) {
+      EssentialState n;
+      n.r = rotation_from_vector(d.head<3>()) * s.r;
+      n.t = (s.t + tangent_basis(s.t) * d.tail<2>()).normalized();
+      return n;
+    };
+    // The tangent basis moves with t, so each pass's steps are about the current t (retract is called on
+    // the current state only).
+    ess = robust_fit<EssentialState>(
+        *init, 5, [&](const EssentialState& s) { return sampson_residuals(c, s); }, retract, p.iterations,
+        p.cauchy_c, min_sigma);
+  }
+
+  // The noise of the flow: the essential fit's scale, or (no essential matrix) the floor.
+  const double noise = ess ? ess->sigma : min_sigma;
+  est.sigma_px = noise * focal;
+  const bool no_parallax = rot.sigma <= p.degenerate_ratio * noise;
+  if (!ess && !no_parallax) {
+    est.flags |= kTwoViewNoInit;
+    return est;
+  }
+
+  // Standing still: the flow itself is within the noise (median |flow| against the Rayleigh median).
+  std::vector<double> mag(c.size());
+  for (size_t i = 0; i < c.size(); ++i) mag[i] = (c.a[i] - c.b[i]).norm();
+  const double still_px = stats::median(mag) / 1.1774;
+
+  if (ess) {
+    est.motion.rotation = rotation_vector(ess->state.r);
+    est.motion.translation = ess->state.t;
+    est.iterations = ess->iterations;
+    est.inlier_share = ess->weight_share;
+    if (!ess->converged) est.flags |= kTwoViewNotConverged;
+    est.covariance = covariance(*ess);
+  }
+  if (no_parallax) {
+    est.flags |= kTwoViewPureRotation;
+    if (still_px <= p.degenerate_ratio * noise) est.flags |= kTwoViewStill;
+    est.motion.rotation = rotation_vector(rot.state);
+    est.covariance.topLeftCorner<3, 3>() = covariance(rot);
+    if (!ess) est.inlier_share = rot.weight_share, est.iterations = rot.iterations;
+  }
+  est.rotation_sigma_deg = rad2deg(std::sqrt(std::max(est.covariance.topLeftCorner<3, 3>().trace(), 0.0)));
+  est.direction_sigma_deg = rad2deg(std::sqrt(std::max(est.covariance.bottomRightCorner<2, 2>().trace(), 0.0)));
+
+  // A general homography on the same subset, its transfer error over every correspondence: a planar
+  // scene (with translation) is one that it explains as well as the essential matrix.
+  if (!no_parallax) {
+    cv::Mat mask;
+    const cv::Mat hm = cv::findHomography(pb, pa, cv::RANSAC, p.ransac_threshold_px / focal, mask, 2000,
+                                          p.ransac_confidence);
+    if (hm.rows == 3 && hm.cols == 3) {
+      Eigen::Matrix3d he;
+      cv::cv2eigen(hm, he);
+      Eigen::VectorXd r(2 * Eigen::Index(c.size()));
+      for (size_t i = 0; i < c.size(); ++i) {
+        const Eigen::Vector3d q = he * Eigen::Vector3d(c.b[i].x(), c.b[i].y(), 1.0);
+        r(2 * Eigen::Index(i)) = q.x() / q.z() - c.a[i].x();
+        r(2 * Eigen::Index(i) + 1) = q.y() / q.z() - c.a[i].y();
+      }
+      est.homography_px = std::max(mad_sigma(r), min_sigma) * focal;
+      if (est.homography_px <= p.degenerate_ratio * est.sigma_px) est.flags |= kTwoViewPlanar;
+    }
+  }
+  return est;
+}
+
+OrbTwoView orb_two_view(const ImageU8& a, const ImageU8& b, const Intrinsics& k, int n_features,
+                        double threshold_px) {
+  OrbTwoView out;
+  const cv::Mat ma(a.height(), a.width(), CV_8U, const_cast<uint8_t*>(a.data()));
+  const cv::Mat mb(b.height(), b.width(), CV_8U, const_cast<uint8_t*>(b.data()));
+  auto orb = cv::ORB::create(n_features);
+  std::vector<cv::KeyPoint> ka, kb;
+  cv::Mat da, db;
+  orb->detectAndCompute(ma, cv::noArray(), ka, da);
+  orb->detectAndCompute(mb, cv::noArray(), kb, db);
+  if (da.empty() || db.empty()) return out;
+  cv::BFMatcher matcher(cv::NORM_HAMMING, true);
+  std::vector<cv::DMatch> matches;
+  matcher.match(da, db, matches);
+  out.matches = int(matches.size());
+  std::vector<Eigen::Vector2d> xa, xb;
+  for (const auto& m : matches) {
+    xa.emplace_back(ka[size_t(m.queryIdx)].pt.x, ka[size_t(m.queryIdx)].pt.y);
+    xb.emplace_back(kb[size_t(m.trainIdx)].pt.x, kb[size_t(m.trainIdx)].pt.y);
+  }
+  const auto na = undistort_points(xa, k), nb = undistort_points(xb, k);
+  std::vector<cv::Point2d> pa, pb;
+  for (size_t i = 0; i < na.size(); ++i)
+    if (na[i].allFinite() && nb[i].allFinite()) pa.emplace_back(na[i].x(), na[i].y()), pb.emplace_back(nb[i].x(), nb[i].y());
+  cv::setRNGSeed(1);
+  const auto s = five_point(pa, pb, threshold_px / (0.5 * (k.fx + k.fy)), 0.999, false, &out.inliers);
+  if (!s) return out;
+  out.motion.rotation = rotation_vector(s->r);
+  out.motion.translation = s->t;
+  out.ok = true;
+  return out;
+}
+
+}  // namespace mrnav::ego

@@ -1,0 +1,188 @@
+// The robust two-view estimator (two_view.hpp): on synthetic correspondences with noise and outliers
+// (exact answer known), and its degenerate cases on rendered sequences of the simulator (lab-6m, the
+// exact rendered flow): a forward drive (a direction, no flag), a turn of the camera about its own centre
+// (pure rotation) and standing still.
+#include <fstream>
+#include <random>
+
+#include <fmt/core.h>
+#include <fmt/ranges.h>
+#include <gtest/gtest.h>
+
+#include "mrnav/ego/pipeline.hpp"
+#include "mrnav/ego/sequence.hpp"
+#include "mrnav/ego/two_view.hpp"
+#include "mrnav/sim/sequence.hpp"
+#include "test_support.hpp"
+
+using namespace mrnav;
+using namespace mrnav::ego;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Points 2-10 m in front of A, seen in B after `m` (x_A = R x_B + t), with pixel noise and a share of
+// outliers moved anywhere within 30 pixels.
+Correspondences synthetic(const Motion& m, int n, double noise_px, double outliers, double f, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> ux(-0.5, 0.5), uz(2.0, 10.0), u01(0.0, 1.0), uo(-30.0, 30.0);
+  std::normal_distribution<double> noise(0.0, noise_px / f);
+  const Eigen::Matrix3d r = m.rotation_matrix();
+  Correspondences c;
+  while (int(c.size()) < n) {
+    const Eigen::Vector3d xa = Eigen::Vector3d(ux(rng), 0.75 * ux(rng), 1.0) * uz(rng);
+    const Eigen::Vector3d xb = r.transpose() * (xa - m.translation);
+    if (xb.z() < 0.5) continue;
+    Eigen::Vector2d a = xa.head<2>() / xa.z(), b = xb.head<2>() / xb.z();
+    a += Eigen::Vector2d(noise(rng), noise(rng));
+    b += Eigen::Vector2d(noise(rng), noise(rng));
+    if (u01(rng) < outliers) b += Eigen::Vector2d(uo(rng), uo(rng)) / f;
+    c.a.push_back(a), c.b.push_back(b);
+  }
+  return c;
+}
+
+TEST(TwoView, SampsonErrorIsZeroOnTheEpipolarGeometry) {
+  Motion m{Eigen::Vector3d(0.01, -0.03, 0.02), Eigen::Vector3d(0.2, 0.05, 1.0)};
+  const Correspondences c = synthetic(m, 50, 0.0, 0.0, 500.0, 3);
+  for (size_t i = 0; i < c.size(); ++i) EXPECT_LT(std::abs(sampson_error(c.a[i], c.b[i], m)), 1e-12);
+  // And not under another motion.
+  Motion other = m;
+  other.rotation.z() += 0.01;
+  double worst = 0;
+  for (size_t i = 0; i < c.size(); ++i) worst = std::max(worst, std::abs(sampson_error(c.a[i], c.b[i], other)));
+  EXPECT_GT(worst * 500.0, 0.5);  // pixels
+}
+
+const Motion kForward{Eigen::Vector3d(0.004, -0.035, 0.01), Eigen::Vector3d(0.3, -0.05, 1.0).normalized() * 0.3};
+
+TEST(TwoView, CovarianceMatchesTheErrorsUnderGaussianNoise) {
+  const double f = 500.0;
+  for (uint64_t seed : {1, 2, 3}) {
+    const TwoViewEstimate e = estimate_two_view(synthetic(kForward, 4000, 0.3, 0.0, f, seed), f);
+    ASSERT_TRUE(e.has_direction()) << fmt::format("{}", fmt::join(e.flag_names(), " "));
+    EXPECT_EQ(e.flags, 0u) << fmt::format("{}", fmt::join(e.flag_names(), " "));
+    // The scale of the Sampson error is the noise's (0.3 px per coordinate), not far off it.
+    EXPECT_GT(e.sigma_px, 0.2);
+    EXPECT_LT(e.sigma_px, 0.5);
+    EXPECT_GT(e.rotation_sigma_deg, 0.0);
+    EXPECT_LT(rotation_error_deg(e.motion.rotation, kForward.rotation), 4 * e.rotation_sigma_deg);
+    EXPECT_LT(direction_error_deg(e.motion.translation, kForward.translation), 4 * e.direction_sigma_deg);
+  }
+}
+
+TEST(TwoView, RecoversTheMotionWithNoiseAndOutliers) {
+  const double f = 500.0;
+  for (uint64_t seed : {5, 6, 7}) {
+    // A fifth of the correspondences anywhere within 30 pixels of where they belong.
+    const TwoViewEstimate e = estimate_two_view(synthetic(kForward, 4000, 0.3, 0.2, f, seed), f);
+    ASSERT_TRUE(e.has_direction()) << fmt::format("{}", fmt::join(e.flag_names(), " "));
+    const double rot = rotation_error_deg(e.motion.rotation, kForward.rotation);
+    const double dir = direction_error_deg(e.motion.translation, kForward.translation);
+    EXPECT_LT(rot, 0.04);
+    EXPECT_LT(dir, 0.6);
+    // The robust scale is the inliers' noise, not the outliers'.
+    EXPECT_LT(e.sigma_px, 0.7);
+    EXPECT_GT(e.inlier_share, 0.6);
+    // The refinement over every correspondence improves on its five-point initialiser.
+    EXPECT_LT(rot, rotation_error_deg(e.initial.rotation, kForward.rotation));
+  }
+}
+
+TEST(TwoView, PureRotationIsFlaggedAndItsRotationKept) {
+  const double f = 500.0;
+  Motion m{Eigen::Vector3d(0.01, 0.03, -0.005), Eigen::Vector3d::Zero()};
+  const TwoViewEstimate e = estimate_two_view(synthetic(m, 2000, 0.2, 0.1, f, 11), f);
+  EXPECT_TRUE(e.flags & kTwoViewPureRotation) << fmt::format("{}", fmt::join(e.flag_names(), " "));
+  EXPECT_FALSE(e.flags & kTwoViewStill);
+  EXPECT_FALSE(e.has_direction());
+  EXPECT_LT(rotation_error_deg(e.motion.rotation, m.rotation), 0.02);
+}
+
+TEST(TwoView, TooFewCorrespondencesAreFlagged) {
+  Motion m{Eigen::Vector3d(0.0, 0.01, 0.0), Eigen::Vector3d(0, 0, 1)};
+  const TwoViewEstimate e = estimate_two_view(synthetic(m, 10, 0.0, 0.0, 500.0, 1), 500.0);
+  EXPECT_TRUE(e.flags & kTwoViewFewPoints);
+  EXPECT_FALSE(e.ok());
+}
+
+// ---- rendered sequences ---------------------------------------------------------------------------
+
+// Three frames of lab-6m at 160x120 along robot poses from a trajectory file.
+fs::path render(const std::string& name, const std::vector<Pose2>& robot) {
+  const fs::path dir = test::scratch_dir() / name;
+  fs::create_directories(dir);
+  const sim::Scenario scenario =
+      sim::load_scenario(fs::path(MRNAV_SOURCE_DIR) / "config" / "scenarios" / "lab-6m.toml");
+  std::ofstream traj(dir / "trajectory.txt");
+  for (size_t i = 0; i < robot.size(); ++i)
+    traj << fmt::format("{} {} {} {}\n", double(i) / 30.0, robot[i].x, robot[i].y, robot[i].theta);
+  traj.close();
+  sim::SequenceOptions o;
+  o.flow_pictures = false;
+  o.frames = int(robot.size());
+  o.width = 160, o.height = 120;
+  o.trajectory.kind = sim::TrajectoryKind::File;
+  o.trajectory.file = dir / "trajectory.txt";
+  sim::render_sequence(scenario, o, dir / "seq");
+  return dir / "seq";
+}
+
+// The robot poses that turn the camera (mounted `forward` ahead of the robot's centre) about its own
+// optical centre by `rate` radians a frame: no translation of the camera at all.
+std::vector<Pose2> turn_on_the_spot(double forward, double rate, int frames) {
+  std::vector<Pose2> p;
+  for (int i = 0; i < frames; ++i) {
+    const double th = rate * i;
+    p.push_back({forward - forward * std::cos(th), -forward * std::sin(th), th});
+  }
+  return p;
+}
+
+struct Rendered {
+  TwoViewEstimate estimate;
+  Motion truth;
+};
+std::vector<Rendered> estimate_rendered(const fs::path& dir) {
+  const Sequence seq = read_sequence(dir, std::nullopt);
+  std::vector<Rendered> out;
+  for (int i = 0; i + 1 < seq.frames(); ++i)
+    out.push_back({estimate_two_view(seq.flow(i), seq.camera().intrinsics, TwoViewParams{.grid_step = 2}),
+                   seq.motion(i)});
+  return out;
+}
+
+TEST(TwoViewRendered, ForwardDriveHasADirection) {
+  const fs::path dir = render("forward", {{0, 0, 0}, {0.05, 0, 0.005}, {0.10, 0, 0.01}});
+  for (const auto& [e, truth] : estimate_rendered(dir)) {
+    EXPECT_EQ(e.flags & (kTwoViewPureRotation | kTwoViewStill | kTwoViewFewPoints | kTwoViewNoInit), 0u)
+        << fmt::format("{}", fmt::join(e.flag_names(), " "));
+    EXPECT_LT(rotation_error_deg(e.motion.rotation, truth.rotation), 0.05);
+    EXPECT_LT(direction_error_deg(e.motion.translation, truth.translation), 3.0);
+  }
+}
+
+TEST(TwoViewRendered, TurningAboutTheCameraCentreIsPureRotation) {
+  const sim::Scenario scenario =
+      sim::load_scenario(fs::path(MRNAV_SOURCE_DIR) / "config" / "scenarios" / "lab-6m.toml");
+  const fs::path dir = render("turn", turn_on_the_spot(scenario.camera.mount.forward, deg2rad(1.5), 3));
+  for (const auto& [e, truth] : estimate_rendered(dir)) {
+    ASSERT_LT(truth.translation.norm(), 1e-6);
+    EXPECT_TRUE(e.flags & kTwoViewPureRotation) << fmt::format("{}", fmt::join(e.flag_names(), " "));
+    EXPECT_FALSE(e.flags & kTwoViewStill);
+    EXPECT_LT(rotation_error_deg(e.motion.rotation, truth.rotation), 0.05);
+    // The pipeline then takes no translation direction (and measures no depth from it).
+    EXPECT_TRUE(to_ego_estimate(e).flags & kFlagNoTranslation);
+  }
+}
+
+TEST(TwoViewRendered, StandingStillIsFlagged) {
+  const fs::path dir = render("still", {{0.3, 0.1, 0.2}, {0.3, 0.1, 0.2}, {0.3, 0.1, 0.2}});
+  for (const auto& [e, truth] : estimate_rendered(dir)) {
+    EXPECT_TRUE(e.flags & kTwoViewStill) << fmt::format("{}", fmt::join(e.flag_names(), " "));
+    EXPECT_TRUE(e.flags & kTwoViewPureRotation);
+    EXPECT_LT(rad2deg(e.motion.rotation.norm()), 0.01);
+  }
+}
+
+}  // namespace
