@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <optional>
 #include <random>
@@ -201,6 +202,24 @@ std::optional<EssentialState> five_point(const std::vector<cv::Point2d>& pa, con
   return s;
 }
 
+// +1 when more of the correspondences (Cauchy-weighted by their Sampson error) triangulate in front of
+// both cameras with t than with -t, else -1: x_A = R x_B + t, depths from l_A a = l_B R b + t.
+double cheirality_sign(const Correspondences& c, const EssentialState& s, double scale) {
+  const Eigen::Matrix3d e = skew(s.t) * s.r;
+  double plus = 0, minus = 0;
+  for (size_t i = 0; i < c.size(); ++i) {
+    const Eigen::Vector3d a(c.a[i].x(), c.a[i].y(), 1.0), rb = s.r * Eigen::Vector3d(c.b[i].x(), c.b[i].y(), 1.0);
+    Eigen::Matrix<double, 3, 2> m;
+    m.col(0) = a, m.col(1) = -rb;
+    const Eigen::Vector2d l = (m.transpose() * m).ldlt().solve(m.transpose() * s.t);
+    const double r = sampson(c.a[i], c.b[i], e) / scale;
+    const double w = 1.0 / (1.0 + r * r);
+    if (l(0) > 0 && l(1) > 0) plus += w;
+    if (l(0) < 0 && l(1) < 0) minus += w;  // the same point with -t
+  }
+  return plus >= minus ? 1.0 : -1.0;
+}
+
 }  // namespace
 
 double sampson_error(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Motion& m) {
@@ -222,7 +241,19 @@ std::vector<Eigen::Vector2d> undistort_points(std::span<const Eigen::Vector2d> p
   return out;
 }
 
-Correspondences flow_correspondences(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p) {
+namespace {
+
+// Bilinear sample of an image at (x, y) inside it.
+double bilinear(const ImageF& img, double x, double y) {
+  const int x0 = std::clamp(int(std::floor(x)), 0, img.width() - 2), y0 = std::clamp(int(std::floor(y)), 0, img.height() - 2);
+  const double fx = x - x0, fy = y - y0;
+  return (1 - fy) * ((1 - fx) * img(x0, y0) + fx * img(x0 + 1, y0)) + fy * ((1 - fx) * img(x0, y0 + 1) + fx * img(x0 + 1, y0 + 1));
+}
+
+}  // namespace
+
+Correspondences flow_correspondences(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p,
+                                     const FlowField* backward) {
   const int step = std::max(p.grid_step, 1), border = std::max(p.border, 0);
   std::vector<Eigen::Vector2d> pa, pb;
   for (int y = border; y < flow.height() - border; y += step)
@@ -231,6 +262,10 @@ Correspondences flow_correspondences(const FlowField& flow, const Intrinsics& k,
       if (!flow_known(u, v)) continue;
       const double bx = x + u, by = y + v;
       if (bx < 0 || by < 0 || bx > flow.width() - 1 || by > flow.height() - 1) continue;
+      if (backward) {
+        const double ub = bilinear(backward->u, bx, by), vb = bilinear(backward->v, bx, by);
+        if (!flow_known(float(ub), float(vb)) || std::hypot(u + ub, v + vb) > p.fb_threshold_px) continue;
+      }
       pa.emplace_back(x, y);
       pb.emplace_back(bx, by);
     }
@@ -241,8 +276,9 @@ Correspondences flow_correspondences(const FlowField& flow, const Intrinsics& k,
   return c;
 }
 
-TwoViewEstimate estimate_two_view(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p) {
-  return estimate_two_view(flow_correspondences(flow, k, p), 0.5 * (k.fx + k.fy), p);
+TwoViewEstimate estimate_two_view(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p,
+                                  const FlowField* backward) {
+  return estimate_two_view(flow_correspondences(flow, k, p, backward), 0.5 * (k.fx + k.fy), p);
 }
 
 TwoViewEstimate estimate_two_view(const Correspondences& c, double focal, const TwoViewParams& p) {
@@ -277,21 +313,40 @@ TwoViewEstimate estimate_two_view(const Correspondences& c, double focal, const 
   cv::setRNGSeed(int(p.seed & 0x7fffffff));
   const auto init = five_point(pa, pb, p.ransac_threshold_px / focal, p.ransac_confidence, p.lmeds);
 
-  std::optional<FitResult<EssentialState>> ess;
+  // Refinement from several starts: the five-point estimate, and the rotation-only rotation with the
+  // translation along each camera axis and the diagonals between them. Forward motion with a narrow view
+  // has local minima that trade a sideways translation against a rotation (the bas-relief ambiguity),
+  // and RANSAC on a subset lands in them on real flow (`mrnav bench ego`); the Cauchy cost of the
+  // refined start with the least median Sampson error wins.
+  std::vector<EssentialState> starts;
   if (init) {
     est.initial.rotation = rotation_vector(init->r);
     est.initial.translation = init->t;
-    const auto retract = [](const EssentialState& s, const Eigen::VectorXd& d) {
-      EssentialState n;
-      n.r = rotation_from_vector(d.head<3>()) * s.r;
-      n.t = (s.t + tangent_basis(s.t) * d.tail<2>()).normalized();
-      return n;
-    };
-    // The tangent basis moves with t, so each pass's steps are about the current t (retract is called on
-    // the current state only).
-    ess = robust_fit<EssentialState>(
-        *init, 5, [&](const EssentialState& s) { return sampson_residuals(c, s); }, retract, p.iterations,
-        p.cauchy_c, min_sigma);
+    starts.push_back(*init);
+  }
+  if (p.multi_start)
+    for (const Eigen::Vector3d& t : {Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(0, 1, 0),
+                                     Eigen::Vector3d(1, 0, 1), Eigen::Vector3d(-1, 0, 1), Eigen::Vector3d(0, 1, 1),
+                                     Eigen::Vector3d(0, -1, 1)})
+      starts.push_back({rot.state, t.normalized()});
+  const auto retract = [](const EssentialState& s, const Eigen::VectorXd& d) {
+    EssentialState n;
+    n.r = rotation_from_vector(d.head<3>()) * s.r;
+    n.t = (s.t + tangent_basis(s.t) * d.tail<2>()).normalized();
+    return n;
+  };
+  std::vector<FitResult<EssentialState>> fits;
+  for (const auto& s0 : starts)
+    fits.push_back(robust_fit<EssentialState>(
+        s0, 5, [&](const EssentialState& s) { return sampson_residuals(c, s); }, retract, p.iterations, p.cauchy_c,
+        min_sigma));
+  std::optional<FitResult<EssentialState>> ess;
+  if (!fits.empty()) {
+    // The least median of squares among the refined starts (their robust scale is the MAD).
+    for (const auto& f : fits)
+      if (!ess || f.sigma < ess->sigma) ess = f;
+    // The sign of t: the one that puts more of the (weighted) points in front of both cameras.
+    ess->state.t *= cheirality_sign(c, ess->state, p.cauchy_c * ess->sigma);
   }
 
   // The noise of the flow: the essential fit's scale, or (no essential matrix) the floor.

@@ -162,6 +162,37 @@ TEST(TwoViewRendered, ForwardDriveHasADirection) {
   }
 }
 
+// The pipeline with method TwoView: the two-view estimate drives it, scaled by odometry, and the depth
+// stage measures from it.
+class TwoViewPipeline : public test::GpuTest {};
+
+TEST_F(TwoViewPipeline, DrivesTheDepthStageWithOdometryScale) {
+  const fs::path dir = render("pipeline", {{0, 0, 0}, {0.05, 0, 0.005}, {0.10, 0, 0.01}});
+  const Sequence seq = read_sequence(dir, std::nullopt);
+  const vision::ImageOps ops(ctx());
+  PipelineParams p;
+  p.method = MotionMethod::TwoView;
+  p.estimate_both = false;
+  p.two_view.grid_step = 2;
+  EgoPipeline pipe(ctx(), ops, seq.camera(), prior_bases(seq.camera().intrinsics, seq.camera().mount), p);
+  ASSERT_TRUE(pipe.push(seq.frame(0)));
+  const FlowField f = seq.flow(0);
+  PairExtras ex;
+  ex.flow = &f;
+  ex.distance = seq.motion(0).translation.norm();
+  auto r = pipe.push(seq.frame(1), ex);
+  ASSERT_TRUE(r) << r.error().what;
+  ASSERT_TRUE(*r);
+  const PairResult& res = **r;
+  EXPECT_EQ(res.method, MotionMethod::TwoView);
+  ASSERT_TRUE(res.two_view && res.two_view_detail);
+  EXPECT_EQ(&res.used(), &*res.two_view);
+  EXPECT_EQ(res.scale, ScaleSource::Odometry);
+  EXPECT_NEAR(res.motion.translation.norm(), *ex.distance, 1e-9);
+  EXPECT_LT((res.motion.translation - seq.motion(0).translation).norm(), 0.05 * *ex.distance);
+  EXPECT_TRUE(res.depth_updated);
+}
+
 TEST(TwoViewRendered, TurningAboutTheCameraCentreIsPureRotation) {
   const sim::Scenario scenario =
       sim::load_scenario(fs::path(MRNAV_SOURCE_DIR) / "config" / "scenarios" / "lab-6m.toml");

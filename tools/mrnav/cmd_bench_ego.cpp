@@ -43,6 +43,8 @@ struct Options {
   int grid = TwoViewParams{}.grid_step;
   int features = 2000;
   bool per_pair = false;
+  bool no_backward = false;
+  double fb = TwoViewParams{}.fb_threshold_px;
   bool json = false;
 };
 
@@ -96,6 +98,7 @@ int run(const Options& o) {
   if (paper) pipe.emplace(ctx, ops, cam, prior_bases(k, std::nullopt), PipelineParams{});
   TwoViewParams tvp;
   tvp.grid_step = o.grid;
+  tvp.fb_threshold_px = o.fb;
 
   std::map<std::string, Row> rows;
   const std::vector<std::string> order{"two-view", "flow-fit", "gradients", "orb"};
@@ -122,19 +125,24 @@ int run(const Options& o) {
       extra["ms"] = ms;
       pj[name] = extra;
     };
-    std::optional<FlowField> flow;
-    double flow_ms = 0;
+    std::optional<FlowField> flow, backward;
+    double flow_ms = 0, backward_ms = 0;
     if (rows.count("two-view") || rows.count("flow-fit")) {
-      const int64_t t0 = monotonic_ns();
+      int64_t t0 = monotonic_ns();
       flow = tvl1.run(a, b).flow;
       flow_ms = ns_to_ms(monotonic_ns() - t0);
+      if (rows.count("two-view") && !o.no_backward) {
+        t0 = monotonic_ns();
+        backward = tvl1.run(b, a).flow;
+        backward_ms = ns_to_ms(monotonic_ns() - t0);
+      }
     }
     if (rows.count("two-view")) {
       const int64_t t0 = monotonic_ns();
-      const TwoViewEstimate e = estimate_two_view(*flow, k, tvp);
-      const double ms = flow_ms + ns_to_ms(monotonic_ns() - t0);
+      const TwoViewEstimate e = estimate_two_view(*flow, k, tvp, backward ? &*backward : nullptr);
+      const double ms = flow_ms + backward_ms + ns_to_ms(monotonic_ns() - t0);
       // How well the flow fits the true motion: the robust scale of its Sampson errors under the truth.
-      const Correspondences c = flow_correspondences(*flow, k, tvp);
+      const Correspondences c = flow_correspondences(*flow, k, tvp, backward ? &*backward : nullptr);
       std::vector<double> at_truth;
       for (size_t q = 0; q < c.size(); ++q) at_truth.push_back(std::abs(sampson_error(c.a[q], c.b[q], truth)));
       pj["truth_sigma_px"] = 1.4826 * stats::median(at_truth) * 0.5 * (k.fx + k.fy);
@@ -239,6 +247,8 @@ Runner setup(CLI::App& cmd) {
       ->capture_default_str();
   cmd.add_option("--features", o->features, "orb: features per image")->capture_default_str();
   cmd.add_flag("--per-pair", o->per_pair, "print each pair's errors");
+  cmd.add_option("--fb", o->fb, "two-view: forward-backward threshold, pixels")->capture_default_str();
+  cmd.add_flag("--no-backward", o->no_backward, "two-view: no backward flow (no forward-backward check)");
   cmd.add_flag("--json", o->json, "Print one JSON object");
   return [o] { return run(*o); };
 }

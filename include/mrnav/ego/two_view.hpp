@@ -29,12 +29,16 @@
 namespace mrnav::ego {
 
 struct TwoViewParams {
-  int grid_step = 6;               // pixels between grid correspondences (both axes)
+  int grid_step = 4;               // pixels between grid correspondences (both axes)
   int border = 4;                  // grid points this close to the image edge are left out
+  // With a backward flow (B -> A): correspondences whose round trip x -> x + u_AB -> back misses x by
+  // more than this (pixels) are left out (occlusions, independent motion, flow that failed).
+  double fb_threshold_px = 0.5;
   bool lmeds = false;              // initialiser: LMedS instead of RANSAC
   double ransac_threshold_px = 1.0;  // RANSAC inlier distance (pixels)
   double ransac_confidence = 0.999;
   int init_points = 3000;          // correspondences the initialiser sees (a random subset; all when fewer)
+  bool multi_start = true;         // also refine from the axis-aligned starts (two_view.cpp)
   int iterations = 100;            // refinement passes, at most (IRLS converges linearly)
   double cauchy_c = 2.3849;        // Cauchy threshold in robust sigmas (95% efficiency at the Gaussian)
   double min_sigma_px = 0.02;      // floor of the robust scale: the flow's precision, pixels
@@ -79,14 +83,17 @@ struct Correspondences {
   std::vector<Eigen::Vector2d> a, b;
   size_t size() const { return a.size(); }
 };
-// The grid of a flow field of A (unknown flow and points that leave the image dropped).
-Correspondences flow_correspondences(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p);
+// The grid of a flow field of A (unknown flow and points that leave the image dropped), forward-backward
+// consistent when `backward` (the flow B -> A) is given.
+Correspondences flow_correspondences(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p,
+                                     const FlowField* backward = nullptr);
 // Pixels to undistorted normalised coordinates (CameraModel::normalized; NaN where it does not converge).
 std::vector<Eigen::Vector2d> undistort_points(std::span<const Eigen::Vector2d> pixels, const Intrinsics& k);
 
 // `focal` converts the normalised residuals to pixels (thresholds and the reported scales).
 TwoViewEstimate estimate_two_view(const Correspondences& c, double focal, const TwoViewParams& p = {});
-TwoViewEstimate estimate_two_view(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p = {});
+TwoViewEstimate estimate_two_view(const FlowField& flow, const Intrinsics& k, const TwoViewParams& p = {},
+                                  const FlowField* backward = nullptr);
 
 // Sampson distance (normalised units) of a correspondence under x_A = R_AB x_B + t_AB.
 double sampson_error(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const Motion& m);

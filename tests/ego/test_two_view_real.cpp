@@ -1,0 +1,92 @@
+// The two-view estimator on the shared real sequences, with TV-L1 flow of the quality preset both ways
+// (as `mrnav bench ego` runs it), against their ground truth: a few pairs of the held-out halves
+// (docs/egomotion.md: frames 25-50 of kitti-01, frames 9-18 of tum-fr3-long-office-1hz, the fr1/desk
+// pair). The bounds are the held-out measurement of `mrnav bench ego --per-pair` on these pairs with a
+// margin; a broken estimator (the identity, a wrong sign, a swapped convention) misses them by far: the
+// true rotations are 2.5 to 7 degrees. Also the recorded-folder reader on both layouts.
+#include <fmt/core.h>
+#include <fmt/ranges.h>
+#include <gtest/gtest.h>
+
+#include "mrnav/ego/camera_model.hpp"
+#include "mrnav/ego/sequence.hpp"
+#include "mrnav/ego/two_view.hpp"
+#include "mrnav/vision/tvl1.hpp"
+#include "test_support.hpp"
+
+using namespace mrnav;
+using namespace mrnav::ego;
+
+namespace {
+
+TEST(RecordedSequence, KittiFramesPosesAndIntrinsics) {
+  MRNAV_REQUIRE_DATA(dir, "seq/kitti-01");
+  const Sequence s = read_sequence(dir, std::nullopt);
+  EXPECT_EQ(s.layout(), Sequence::Layout::Recorded);
+  EXPECT_EQ(s.frames(), 51);
+  ASSERT_TRUE(s.has_poses());
+  EXPECT_NEAR(s.camera().intrinsics.fx, 718.856, 1e-9);
+  EXPECT_EQ(s.camera().intrinsics.width, 1241);
+  EXPECT_FALSE(s.camera().intrinsics.distorted());
+  // Frame names are indices, not times: the rows go in order (frame 1 is about 1 m ahead of frame 0).
+  EXPECT_NEAR(s.motion(0).translation.z(), 1.0, 0.05);
+  EXPECT_NEAR(rad2deg(s.motion(0, 1).rotation.norm()), 2.5, 0.1);
+}
+
+TEST(RecordedSequence, TumFramesAreMatchedByTimeStamp) {
+  MRNAV_REQUIRE_DATA(dir, "seq/tum-fr3-long-office-1hz");
+  const Sequence s = read_sequence(dir, std::nullopt);
+  EXPECT_EQ(s.frames(), 19);
+  ASSERT_TRUE(s.has_poses());
+  EXPECT_EQ(s.frame_path(0).filename(), "1341847981.726650.png");
+  // The ground-truth row of 1341847981.726650.
+  EXPECT_NEAR(s.pose(0).translation().x(), -0.595341484, 1e-9);
+  EXPECT_NEAR(s.camera().intrinsics.fy, 539.2, 1e-9);
+}
+
+class TwoViewReal : public test::GpuTest {
+ protected:
+  struct Result {
+    TwoViewEstimate estimate;
+    Motion truth;
+  };
+  Result run(const Sequence& s, int i, int j) {
+    const auto& k = s.camera().intrinsics;
+    vision::TvL1Pair tvl1(ctx(), k.width, k.height, vision::TvL1Params::preset("quality"));
+    const ImageF a = s.frame(i), b = s.frame(j);
+    const FlowField forward = tvl1.run(a, b).flow, backward = tvl1.run(b, a).flow;
+    return {estimate_two_view(forward, k, TwoViewParams{}, &backward), s.motion(i, j)};
+  }
+  void check(const Result& r, double rotation_bound, double direction_bound) {
+    const double rot = rotation_error_deg(r.estimate.motion.rotation, r.truth.rotation);
+    const double dir = direction_error_deg(r.estimate.motion.translation, r.truth.translation);
+    EXPECT_TRUE(r.estimate.has_direction()) << fmt::format("{}", fmt::join(r.estimate.flag_names(), " "));
+    EXPECT_LT(rot, rotation_bound) << "true rotation " << rad2deg(r.truth.rotation.norm()) << " deg";
+    EXPECT_LT(dir, direction_bound);
+    std::printf("rotation error %.4f deg (sigma %.4f), direction error %.3f deg (sigma %.3f), %d points\n", rot,
+                r.estimate.rotation_sigma_deg, dir, r.estimate.direction_sigma_deg, r.estimate.points);
+  }
+};
+
+TEST_F(TwoViewReal, Kitti01HeldOutPairs) {
+  MRNAV_REQUIRE_DATA(dir, "seq/kitti-01");
+  const Sequence s = read_sequence(dir, std::nullopt);
+  check(run(s, 30, 31), 0.1, 3.0);
+  check(run(s, 40, 43), 0.15, 3.0);
+}
+
+TEST_F(TwoViewReal, TumLongOfficeHeldOutPair) {
+  MRNAV_REQUIRE_DATA(dir, "seq/tum-fr3-long-office-1hz");
+  const Sequence s = read_sequence(dir, std::nullopt);
+  check(run(s, 12, 13), 1.0, 5.0);
+}
+
+TEST_F(TwoViewReal, TumFr1DeskPairWithDistortion) {
+  MRNAV_REQUIRE_DATA(dir, "rgbd/tum-fr1-desk-a");
+  // The fr1 colour camera and its distortion (the data's README).
+  const Sequence s =
+      read_sequence(dir, parse_intrinsics("517.3,516.5,318.6,255.3,0.2624,-0.9531,-0.0054,0.0026,1.1633", 640, 480));
+  check(run(s, 0, 1), 0.5, 15.0);
+}
+
+}  // namespace
