@@ -146,31 +146,6 @@ int run(const Options& o) {
       std::vector<double> at_truth;
       for (size_t q = 0; q < c.size(); ++q) at_truth.push_back(std::abs(sampson_error(c.a[q], c.b[q], truth)));
       pj["truth_sigma_px"] = 1.4826 * stats::median(at_truth) * 0.5 * (k.fx + k.fy);
-      if (std::getenv("MRNAV_EGO_DEBUG")) {
-        // texture at grid points
-        std::vector<std::pair<double,double>> tr;
-        for (int y = tvp.border; y < k.height - tvp.border; y += tvp.grid_step)
-          for (int x = tvp.border; x < k.width - tvp.border; x += tvp.grid_step) {
-            const float u = flow->u(x, y), v = flow->v(x, y);
-            if (!flow_known(u, v)) continue;
-            const double bx = x + u, by = y + v;
-            if (bx < 0 || by < 0 || bx > k.width - 1 || by > k.height - 1) continue;
-            double gx = 0, gy = 0, sxx=0, syy=0, sxy=0;
-            for (int dy=-2; dy<=2; ++dy) for (int dx=-2; dx<=2; ++dx) {
-              int xx = std::clamp(x+dx,1,k.width-2), yy = std::clamp(y+dy,1,k.height-2);
-              gx = 0.5*(a(xx+1,yy)-a(xx-1,yy)); gy = 0.5*(a(xx,yy+1)-a(xx,yy-1));
-              sxx+=gx*gx; syy+=gy*gy; sxy+=gx*gy; }
-            const double mineig = 0.5*(sxx+syy) - std::sqrt(0.25*(sxx-syy)*(sxx-syy)+sxy*sxy);
-            tr.push_back({mineig, 0});
-          }
-        for (size_t q = 0; q < tr.size() && q < at_truth.size(); ++q) tr[q].second = at_truth[q] * 0.5 * (k.fx + k.fy);
-        std::sort(tr.begin(), tr.end());
-        for (int qq = 0; qq < 5; ++qq) {
-          std::vector<double> r;
-          for (size_t q = tr.size() * qq / 5; q < tr.size() * (qq + 1) / 5; ++q) r.push_back(tr[q].second);
-          fmt::print(stderr, "texture quintile {} (min eig {:.1f}): |r| median {:.3f} p75 {:.3f}\n", qq, tr[tr.size()*qq/5].first, stats::median(r), stats::percentile(r, 75));
-        }
-      }
       record("two-view", e.motion, ms, e.flags != 0,
              {{"flags", e.flag_names()}, {"sigma_px", e.sigma_px}, {"rotation_sigma_deg", e.rotation_sigma_deg},
               {"direction_sigma_deg", e.direction_sigma_deg}, {"points", e.points},
