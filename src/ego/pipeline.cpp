@@ -318,7 +318,7 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push_pair(const ImageF* fram
         gpu::download(ctx_, *extras.flow_v, downloaded.v.data(), downloaded.v.bytes());
         f = &downloaded;
       }
-      res.two_view_detail = estimate_two_view(*f, k, params_.two_view);
+      res.two_view_detail = estimate_two_view(*f, k, params_.two_view, extras.flow_backward);
       res.two_view = to_ego_estimate(*res.two_view_detail);
       res.two_view_ms = ms_since(t0);
     }

@@ -214,7 +214,7 @@ int run_pair(const EgoOptions& o) {
       throw InputError(fmt::format("{}: depth is {}x{}, the images {}x{}", o.depth, depth->width(), depth->height(),
                                    a.width(), a.height()));
   }
-  std::optional<FlowField> flow;
+  std::optional<FlowField> flow, backward;
   gpu::Context& ctx = context();
   double flow_ms = 0;
   if (!o.flow.empty()) {
@@ -227,6 +227,7 @@ int run_pair(const EgoOptions& o) {
     vision::TvL1Pair tvl1(ctx, a.width(), a.height(), vision::TvL1Params::preset("quality"));
     const int64_t t0 = monotonic_ns();
     flow = tvl1.run(a, b).flow;
+    if (o.pipeline.method == "two-view") backward = tvl1.run(b, a).flow;  // for its forward-backward check
     flow_ms = ns_to_ms(monotonic_ns() - t0);
   }
   const vision::ImageOps ops(ctx);
@@ -234,6 +235,7 @@ int run_pair(const EgoOptions& o) {
   if (auto r = pipe.push(a); !r) throw Error(r.error().what);
   PairExtras extras;
   extras.flow = flow ? &*flow : nullptr;
+  extras.flow_backward = backward ? &*backward : nullptr;
   extras.depth_a = depth ? &*depth : nullptr;
   auto r = pipe.push(b, extras);
   if (!r) throw Error(r.error().what);
@@ -258,10 +260,13 @@ int run_pair(const EgoOptions& o) {
                fmt::format("{}", fmt::join(e.flag_names(), " ")));
     if (res.two_view_detail)
       fmt::print("two-view: Sampson sigma {:.3f} px (rotation-only {:.3f}, homography {:.3f}), rotation sigma {:.4f} "
-                 "deg, direction sigma {:.2f} deg, {} points\n",
+                 "deg, direction sigma {:.2f} deg, {} points{}\n",
                  res.two_view_detail->sigma_px, res.two_view_detail->rotation_only_px,
                  res.two_view_detail->homography_px, res.two_view_detail->rotation_sigma_deg,
-                 res.two_view_detail->direction_sigma_deg, res.two_view_detail->points);
+                 res.two_view_detail->direction_sigma_deg, res.two_view_detail->points,
+                 res.two_view_detail->flags
+                     ? fmt::format(", flags: {}", fmt::join(res.two_view_detail->flag_names(), " "))
+                     : "");
     for (const auto& [name, other] : {std::pair{"gradients", &res.gradients}, std::pair{"flow fit", &res.flow}})
       if (*other && &**other != &e)
         fmt::print("{}: rotation {:.4f} deg, confidence {:.2f}\n", name, rad2deg((*other)->motion.rotation.norm()),
@@ -314,10 +319,13 @@ int run_real(const EgoOptions& o, const Sequence& seq, const CameraFile& cam, co
     const ImageF a = seq.frame(i), b = seq.frame(jdx);
     const int64_t t0 = monotonic_ns();
     const FlowField flow = tvl1.run(a, b).flow;
+    std::optional<FlowField> backward;
+    if (pp.method == MotionMethod::TwoView) backward = tvl1.run(b, a).flow;  // its forward-backward check
     pipe.reset();
     if (auto r = pipe.push(a); !r) throw Error(r.error().what);
     PairExtras ex;
     ex.flow = &flow;
+    ex.flow_backward = backward ? &*backward : nullptr;
     auto r = pipe.push(b, ex);
     if (!r) throw Error(r.error().what);
     ms.push_back(ns_to_ms(monotonic_ns() - t0));

@@ -70,6 +70,8 @@ struct PairExtras {
   const gpu::Buffer* flow_u = nullptr;
   const gpu::Buffer* flow_v = nullptr;
   bool has_flow() const { return flow || (flow_u && flow_v); }
+  // Method TwoView: the flow B -> A, for the forward-backward check of the correspondences (optional).
+  const FlowField* flow_backward = nullptr;
   std::optional<double> distance;        // the camera's displacement A -> B from odometry, metres
   const ImageF* depth_a = nullptr;       // a depth image of A (metres, 0 = none): the basis for this pair
   bool measure_depth = true;             // false: keep the fused depth (propagated), measure none
