@@ -156,6 +156,162 @@ TEST(GridFile, DrawnMapAsTheGoalOfARenderedView) {
   EXPECT_NEAR(rad2deg(m->goal_in_current.theta), rad2deg(truth.theta), 1.0);
 }
 
+// ---- Sketch and landmark advice.
+
+std::string advice_error(const std::string& text, const std::string& source = "lab.json") {
+  return input_error([&] { parse_advice_json(text, source); });
+}
+
+TEST(SketchFile, ParsesShapesUnitsAndGoal) {
+  const Advice a = parse_advice_json(R"({"format": "mrnav-sketch", "units_m": 0.01,
+      "goal": {"at": [100, 50], "heading_deg": 90},
+      "rects": [{"name": "table", "centre": [100, 250], "size": [120, 60], "yaw_deg": 90, "height_m": 0.7}],
+      "segments": [{"from": [0, 400], "to": [300, 400]}], "comment": "a note"})", "s.json");
+  EXPECT_EQ(a.kind, "sketch");
+  ASSERT_EQ(a.shapes.size(), 2u);
+  EXPECT_EQ(a.shapes[0].name, "table");
+  EXPECT_EQ(a.shapes[1].name, "segments[0]");
+  // In the goal's frame (facing +y of the sketch): the table 2 m ahead, turned to lie across the view.
+  const auto g = advice_in_goal_frame(a, 1.0);
+  EXPECT_NEAR(g[0].centre.x(), 2.0, 1e-9);
+  EXPECT_NEAR(g[0].centre.y(), 0.0, 1e-9);
+  EXPECT_NEAR(g[0].yaw, 0.0, 1e-9);
+  EXPECT_NEAR(g[0].size.x(), 1.2, 1e-9);
+  EXPECT_NEAR(g[0].height_m, 0.7, 1e-12);
+  EXPECT_NEAR(g[1].from.x(), 3.5, 1e-9);
+  EXPECT_NEAR(g[1].from.y(), 1.0, 1e-9);  // sketch x 0 is left of a goal facing +y
+  // Scaled about the goal.
+  EXPECT_NEAR(advice_in_goal_frame(a, 1.1)[0].centre.x(), 2.2, 1e-9);
+}
+
+TEST(SketchFile, YDownIsTheMirrorImage) {
+  const std::string body = R"("units_m": 1, "goal": {"at": [0, 0], "heading_deg": 30},
+      "rects": [{"centre": [2, 1], "size": [1, 1]}]})";
+  const Advice up = parse_advice_json(R"({"format": "mrnav-sketch", "y_axis": "up", )" + body, "u.json");
+  const Advice down = parse_advice_json(R"({"format": "mrnav-sketch", "y_axis": "down", )" + body, "d.json");
+  const auto gu = advice_in_goal_frame(up, 1.0), gd = advice_in_goal_frame(down, 1.0);
+  EXPECT_NEAR(gu[0].centre.x(), gd[0].centre.x(), 1e-9);
+  EXPECT_NEAR(gu[0].centre.y(), -gd[0].centre.y(), 1e-9);
+}
+
+TEST(LandmarkFile, PositionsRelativeToTheGoalAndToEachOther) {
+  const Advice a = parse_advice_json(R"({"format": "mrnav-landmarks",
+      "landmarks": [{"name": "cabinet", "size": [0.6, 1.0], "at": [4, 1.8]},
+                    {"name": "crate", "size": [0.5, 0.5], "from": "cabinet", "at": [-1, -2]}],
+      "walls": {"ahead": 4.5, "left": 3}})", "l.json");
+  EXPECT_EQ(a.kind, "landmarks");
+  ASSERT_EQ(a.shapes.size(), 4u);  // two landmarks, two walls
+  EXPECT_NEAR(a.shapes[1].centre.x(), 3.0, 1e-12);
+  EXPECT_NEAR(a.shapes[1].centre.y(), -0.2, 1e-12);
+  EXPECT_EQ(a.shapes[2].name, "wall ahead");
+  EXPECT_NEAR(a.shapes[2].from.x(), 4.5, 1e-12);
+  // A wall without its neighbours given runs 5 m to that side.
+  EXPECT_NEAR(a.shapes[2].from.y(), -5.0, 1e-12);
+  EXPECT_NEAR(a.shapes[2].to.y(), 3.0, 1e-12);
+}
+
+TEST(AdviceFile, ErrorsNameFileElementAndProblem) {
+  const std::string sk = R"({"format": "mrnav-sketch", "units_m": 0.01, "goal": {"at": [0, 0], "heading_deg": 0}, )";
+  const std::string lm = R"({"format": "mrnav-landmarks", "landmarks": [{"name": "a", "size": [1, 1], "at": [1, 0]}, )";
+  const std::pair<std::string, std::string> cases[] = {
+      {"{", "lab.json: not JSON"},
+      {R"({"format": "mrnav-sketches"})", "lab.json: format: expected \"mrnav-sketch\""},
+      {R"({"format": "mrnav-sketch", "goal": {"at": [0, 0], "heading_deg": 0}, "rects": []})", "lab.json: units_m: missing"},
+      {R"({"format": "mrnav-sketch", "units_m": -1, "goal": {"at": [0, 0], "heading_deg": 0}})", "lab.json: units_m: -1 is out of range"},
+      {sk + R"("rects": []})", "lab.json: nothing drawn"},
+      {sk + R"("rects": [{"centre": [0, 0], "size": [1, 0]}]})", "lab.json: rects[0].size: expected two positive numbers"},
+      {sk + R"("rects": [{"centre": [0, 0], "size": [1, 1]}, {"centre": [0], "size": [1, 1]}]})", "lab.json: rects[1].centre: expected two numbers"},
+      {sk + R"("rects": [{"centre": [1e9, 0], "size": [1, 1]}]})", "lab.json: rects[0].centre: 1e+09 is beyond the limit"},
+      {sk + R"("rects": [{"centre": [0, 0], "size": [1, 1], "colour": 1}]})", "lab.json: rects[0]: unknown key \"colour\""},
+      {sk + R"("rects": [{"centre": [0, 0], "size": [1, 1], "height_m": 0}]})", "lab.json: rects[0].height_m: 0 is out of range"},
+      {sk + R"("rects": [{"centre": [0, 0], "size": [1, 1], "yaw_deg": "ten"}]})", "lab.json: rects[0].yaw_deg: expected a number"},
+      {sk + R"("segments": [{"from": [1, 1], "to": [1, 1]}]})", "lab.json: segments[0]: from and to are the same point"},
+      {sk + R"("y_axis": "sideways", "segments": [{"from": [1, 1], "to": [2, 1]}]})", "lab.json: y_axis: \"sideways\""},
+      {R"({"format": "mrnav-sketch", "units_m": 0.01, "goal": {"at": [0, 0]}, "rects": []})", "lab.json: goal.heading_deg: missing"},
+      {R"({"format": "mrnav-landmarks", "landmarks": []})", "lab.json: landmarks: empty"},
+      {lm + R"({"name": "b", "size": [1, 1], "at": [1, 0]}, {"name": "c", "size": [1, -2], "at": [1, 0]}, {"name": "d", "size": [1, 1], "at": [0, 0]}]})",
+       "lab.json: landmarks[2].size: expected two positive numbers"},
+      {lm + R"({"name": "b", "size": [1, 1], "at": [1, 0], "from": "z"}]})", "lab.json: landmarks[1].from: \"z\" is not a landmark listed before this one"},
+      {lm + R"({"name": "a", "size": [1, 1], "at": [1, 0]}]})", "lab.json: landmarks[1].name: \"a\" is named twice"},
+      {lm + R"({"name": "b", "size": [1, 1]}]})", "lab.json: landmarks[1].at: missing"},
+      {lm + R"({"name": "b", "size": [1, 1], "at": [1, 0]}], "walls": {"ahead": -1}})", "lab.json: walls.ahead: -1 is out of range"},
+  };
+  for (const auto& [text, expected] : cases) {
+    const std::string e = advice_error(text);
+    EXPECT_NE(e.find(expected), std::string::npos) << "input: " << text << "\n error: " << e;
+  }
+  // Too many shapes.
+  std::string many = sk + R"("rects": [)";
+  for (size_t i = 0; i <= kAdviceMaxShapes; ++i) many += std::string(i ? "," : "") + R"({"centre": [0, 0], "size": [1, 1]})";
+  EXPECT_NE(advice_error(many + "]}").find("lab.json: rects: 1001 entries, at most 1000"), std::string::npos);
+  EXPECT_NE(input_error([] { read_advice_json("/nonexistent/lab.json"); }).find("/nonexistent/lab.json"), std::string::npos);
+}
+
+TEST(AdviceFile, ShippedExamplesLoad) {
+  for (const char* name : {"lab-6m-sketch.json", "lab-6m-landmarks.json"}) {
+    SCOPED_TRACE(name);
+    const Advice a = read_advice_json(std::filesystem::path(MRNAV_SOURCE_DIR) / "config/advice" / name);
+    EXPECT_GE(a.shapes.size(), 8u);
+  }
+}
+
+TEST(AdviceFile, SketchJsonRoundTrip) {
+  const Advice a = parse_advice_json(R"({"format": "mrnav-sketch", "units_m": 0.02, "y_axis": "down",
+      "goal": {"at": [10, 20], "heading_deg": 45},
+      "rects": [{"name": "t", "centre": [100, 50], "size": [20, 10], "yaw_deg": 30, "height_m": 0.5}],
+      "segments": [{"name": "w", "from": [0, 0], "to": [300, 0]}]})", "r.json");
+  const Advice b = parse_advice_json(advice_to_json(a).dump(), "r2.json");
+  const auto ga = advice_in_goal_frame(a, 1.0), gb = advice_in_goal_frame(b, 1.0);
+  ASSERT_EQ(ga.size(), gb.size());
+  for (size_t i = 0; i < ga.size(); ++i) {
+    EXPECT_NEAR((ga[i].centre - gb[i].centre).norm(), 0.0, 1e-9);
+    EXPECT_NEAR((ga[i].from - gb[i].from).norm(), 0.0, 1e-9);
+    EXPECT_NEAR(ga[i].yaw, gb[i].yaw, 1e-9);
+    EXPECT_EQ(ga[i].name, gb[i].name);
+  }
+}
+
+// Rasterised outlines: a rectangle's edges are occupied, its inside is not, and every cell is seen.
+TEST(AdviceGrid, OutlinesAtTheirScale) {
+  const Advice a = parse_advice_json(R"({"format": "mrnav-sketch", "units_m": 1, "goal": {"at": [0, 0], "heading_deg": 0},
+      "rects": [{"centre": [3, 0], "size": [1, 1]}]})", "g.json");
+  GridGeometry geo;
+  geo.cell = 0.05, geo.nx = 120, geo.ny = 120, geo.x0 = 0, geo.y0 = -3;
+  for (const double scale : {1.0, 1.2}) {
+    const OccupancyGrid g = advice_grid(a, geo, scale);
+    EXPECT_EQ(g.seen_count(), geo.nx * geo.ny);
+    // Occupied within a cell of (x, y) (an edge on a cell border may fall either side of it).
+    auto near = [&](double x, double y) {
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+          if (g.occupied(geo.ix_of(x) + dx, geo.iy_of(y) + dy)) return true;
+      return false;
+    };
+    EXPECT_TRUE(near(2.5 * scale, 0.0));         // the near edge
+    EXPECT_FALSE(near(3.0 * scale, 0.0));        // inside
+    EXPECT_TRUE(near(3.0 * scale, 0.5 * scale));  // the left edge
+    EXPECT_FALSE(near(2.0 * scale, 0.0));        // in front of it
+  }
+  EXPECT_EQ(advice_scales().size(), 9u);
+  EXPECT_DOUBLE_EQ(advice_scales().front(), 0.8);
+  EXPECT_DOUBLE_EQ(advice_scales().back(), 1.2);
+}
+
+// The current grid taken back into the goal's frame at the matched pose lands where the goal's would.
+TEST(AdviceGrid, RegridToGoalInvertsTheMatchedPose) {
+  GridGeometry geo;
+  geo.cell = 0.05, geo.nx = 100, geo.ny = 100, geo.x0 = 0, geo.y0 = -2.5;
+  OccupancyGrid cur(geo);
+  std::fill(cur.seen.pixels().begin(), cur.seen.pixels().end(), uint8_t(1));
+  const Pose2 goal_in_current{0.5, 0.2, deg2rad(5.0)};
+  const Eigen::Vector2d in_goal(2.0, 0.3), in_cur = goal_in_current * in_goal;
+  cur.occupied(geo.ix_of(in_cur.x()), geo.iy_of(in_cur.y())) = 1;
+  const OccupancyGrid g = regrid_to_goal(cur, goal_in_current, geo);
+  ASSERT_EQ(g.occupied_count(), 1);
+  const auto p = g.occupied_points()[0];
+  EXPECT_LT((p - in_goal).norm(), 1.5 * geo.cell);
+}
+
 // LSD (the benchmark's peer) orders its endpoints with the bright side on the left of p1 -> p2, the
 // convention of mrnav's lines, so both detectors' polarity agree.
 TEST(Peers, LsdPolarityAgreesWithFlf) {

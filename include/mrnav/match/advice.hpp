@@ -21,14 +21,33 @@
 //                                    default [0, -columns * cell / 2] (robot at the bottom centre)
 //   Unknown keys are errors.
 //
+// Sketch and landmark advice (docs/advice.md, config/advice/README.md): what a person can write down
+// without the robot's eyes. Both load into one Advice: outlines (rectangles, segments) in the advice's
+// own frame with an approximate scale, and the goal pose in that frame. Neither is metric truth: the
+// grid pathways rasterise it at several scales (advice_grid) and keep the best match (match_advice),
+// with a wide distance kernel (kAdviceSigmaM) so objects moved by a few tens of cm still count.
+//   sketch     { "format": "mrnav-sketch", "units_m": 0.01, "y_axis": "up" | "down",
+//                "goal": { "at": [x, y], "heading_deg": h },
+//                "rects": [ { "name", "centre": [x, y], "size": [sx, sy], "yaw_deg", "height_m" } ],
+//                "segments": [ { "name", "from": [x, y], "to": [x, y], "height_m" } ] }
+//   landmarks  { "format": "mrnav-landmarks",
+//                "landmarks": [ { "name", "size": [sx, sy], "at": [forward, left], "from": "other",
+//                                 "yaw_deg", "height_m" } ],
+//                "walls": { "ahead", "behind", "left", "right" } }      (metres from the goal)
+//
 // Every loader throws InputError naming the file, the field and the problem.
+#include <expected>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <span>
+#include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
 #include "mrnav/match/grid.hpp"
+#include "mrnav/match/grid_match.hpp"
 #include "mrnav/match/lines.hpp"
 
 namespace mrnav::match {
@@ -52,5 +71,65 @@ OccupancyGrid read_grid_json(const std::filesystem::path& path);
 // The grid drawn in the same convention (occupied 0, seen free 255, unknown 128): loads back unchanged.
 void write_grid_png(const std::filesystem::path& path, const OccupancyGrid& grid);
 ImageU8 grid_to_picture(const OccupancyGrid& grid);
+
+// ---- Sketch and landmark advice.
+
+// One drawn outline, in the advice's frame and units. A rectangle is its centre, its extents along its
+// own axes and its yaw (counter-clockwise); a segment its two ends. height_m: how tall the thing is, in
+// metres (NaN: not said); the line pathway draws a rectangle's top edges only where it is given.
+struct AdviceShape {
+  enum class Kind { Rect, Segment };
+  Kind kind = Kind::Rect;
+  std::string name;
+  Eigen::Vector2d centre{0, 0}, size{0, 0};  // rect
+  double yaw = 0.0;                          // rect, radians
+  Eigen::Vector2d from{0, 0}, to{0, 0};      // segment
+  double height_m = std::numeric_limits<double>::quiet_NaN();
+};
+
+struct Advice {
+  std::string source;           // file name, for messages
+  std::string kind = "sketch";  // sketch | landmarks
+  double units_m = 1.0;         // metres per advice unit, as the person believed it
+  Pose2 goal;                   // in the advice frame (units, radians)
+  std::vector<AdviceShape> shapes;
+};
+
+// Limits on what an advice file may hold (each a clear error beyond).
+inline constexpr size_t kAdviceMaxShapes = 1000;
+inline constexpr double kAdviceMaxExtentM = 100.0;  // any coordinate or size, in metres after units_m
+// The distance kernel of the advice grid matcher: a drawn object may be a few tens of cm off
+// (tests/match/test_advice.cpp, AdviceMatch.*, pins the jitter it tolerates).
+inline constexpr double kAdviceSigmaM = 0.15;
+
+Advice parse_advice_json(const std::string& text, const std::string& source);
+Advice read_advice_json(const std::filesystem::path& path);
+// True when the JSON text is a sketch or landmark file (its "format").
+bool is_advice_json(const nlohmann::json& j);
+// The sketch JSON of an advice (the generator's output; loads back as the same advice).
+nlohmann::json advice_to_json(const Advice& advice);
+
+// The shapes in the goal's robot frame (x forward, y left, metres), scaled by `scale` about the goal
+// (scale 1: the advice's own units_m).
+std::vector<AdviceShape> advice_in_goal_frame(const Advice& advice, double scale);
+// The advice rasterised as an occupancy grid in the goal's robot frame: every outline occupied, every
+// cell seen (a plan shows the whole room).
+OccupancyGrid advice_grid(const Advice& advice, const GridGeometry& geometry, double scale);
+// The scales searched: 1 +- max_error in steps of step (about +-20% in 5% steps by default).
+std::vector<double> advice_scales(double max_error = 0.2, double step = 0.05);
+
+struct AdviceMatch {
+  GridMatch match;      // of the best scale
+  double scale = 1.0;   // the advice's units_m was off by this factor
+  size_t scale_index = 0;
+};
+// The best match of the current grid over the scales (by score), each scale's grid matched with
+// `params` (sigma_m: use kAdviceSigmaM). Error when no scale gives a match.
+std::expected<AdviceMatch, std::string> match_advice(const Advice& advice, const OccupancyGrid& current,
+                                                     const GridMatchParams& params,
+                                                     std::span<const double> scales);
+// The current grid resampled into the goal's frame at the matched pose: the goal grid "as seen from
+// here", for refining an advice goal once the robot is near it. `geometry`: of the goal grid.
+OccupancyGrid regrid_to_goal(const OccupancyGrid& current, const Pose2& goal_in_current, const GridGeometry& geometry);
 
 }  // namespace mrnav::match
