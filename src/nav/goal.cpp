@@ -1,5 +1,7 @@
 #include "mrnav/nav/goal.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <set>
 
@@ -8,6 +10,7 @@
 
 #include "mrnav/core/error.hpp"
 #include "mrnav/core/io.hpp"
+#include "mrnav/sim/random.hpp"
 
 namespace mrnav::nav {
 
@@ -25,7 +28,7 @@ std::string Goal::pathways() const {
   auto add = [&](const char* name) { s += s.empty() ? name : fmt::format(", {}", name); };
   if (depth_grid) add("depth-grid");
   if (flow_grid) add("flow-grid");
-  if (lines) add("lines");
+  if (lines || advice) add("lines");
   return s.empty() ? "none" : s;
 }
 
@@ -165,13 +168,31 @@ Goal load_goal(const fs::path& path, double advice_cell_m) {
     return g;
   }
   const json j = parse_file(path);
-  if (j.is_object() && j.contains("format")) {
+  if (j.is_object() && j.contains("format") && !match::is_advice_json(j)) {
     if (j["format"] != "mrnav-goal")
-      throw InputError(fmt::format("{}: format: expected \"mrnav-goal\"", path.string()));
+      throw InputError(fmt::format("{}: format: expected \"mrnav-goal\", \"mrnav-sketch\" or \"mrnav-landmarks\"", path.string()));
     return load_recorded(path, j);
   }
   Goal g;
   g.source = path;
+  if (match::is_advice_json(j)) {
+    match::Advice a = match::parse_advice_json(j.dump(), path.string());
+    g.kind = "advice-" + a.kind;
+    // The outlines at scale 1 on a grid covering them at the largest searched scale, 1 m to spare.
+    double reach = 1.0;
+    for (const match::AdviceShape& s : match::advice_in_goal_frame(a, 1.25))
+      for (const Eigen::Vector2d& p : {s.centre, s.from, s.to}) reach = std::max(reach, p.cwiseAbs().maxCoeff() + 0.5 * s.size.norm());
+    match::GridGeometry geo;
+    geo.cell = advice_cell_m;
+    geo.x0 = geo.y0 = -(reach + 1.0);
+    geo.nx = geo.ny = int(std::ceil(2.0 * (reach + 1.0) / advice_cell_m));
+    if (geo.nx > 4000) throw InputError(fmt::format("{}: the advice spans {:.0f} m: too large for a grid of {:g} m cells", path.string(), 2 * reach, advice_cell_m));
+    GoalGrid gg{match::advice_grid(a, geo, 1.0)};
+    g.depth_grid = gg;
+    g.flow_grid = std::move(gg);
+    g.advice = std::move(a);
+    return g;
+  }
   if (j.is_object() && j.contains("lines")) {
     g.kind = "advice-lines";
     g.lines = GoalLines{match::parse_lines_json(j.dump(), path.string()), std::numeric_limits<double>::quiet_NaN(), {}};
@@ -184,7 +205,8 @@ Goal load_goal(const fs::path& path, double advice_cell_m) {
     g.flow_grid = std::move(gg);
     return g;
   }
-  throw InputError(fmt::format("{}: not a goal: expected a recorded goal (\"format\": \"mrnav-goal\"), a line file "
+  throw InputError(fmt::format("{}: not a goal: expected a recorded goal (\"format\": \"mrnav-goal\"), a sketch or "
+                               "landmark file (\"format\": \"mrnav-sketch\" / \"mrnav-landmarks\"), a line file "
                                "(\"lines\") or a map file (\"image\", \"cell_m\")",
                                path.string()));
 }
@@ -244,6 +266,136 @@ void save_goal(const fs::path& path, const Goal& goal) {
   if (j["pathways"].empty()) throw Error(fmt::format("goal {}: nothing to save (no representation)", path.string()));
   const std::string text = j.dump(1) + "\n";
   io::write_file_atomic(path, text.data(), text.size());
+}
+
+}  // namespace mrnav::nav
+
+namespace mrnav::nav {
+
+GoalLines advice_lines(const match::Advice& advice, const Intrinsics& k, const CameraMount& mount, double scale) {
+  const Eigen::Isometry3d cam_from_robot = mount.robot_from_camera().inverse();
+  const Eigen::Vector2d eye(mount.forward, 0.0);
+  GoalLines out;
+  out.lines.width = k.width, out.lines.height = k.height;
+  constexpr double kNear = 0.2;  // m: edges nearer the camera than this are cut there
+  // One 3-D edge (robot frame) clipped to the space in front of the camera and to the image.
+  auto add = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& q) {
+    Eigen::Vector3d a = cam_from_robot * p, b = cam_from_robot * q;
+    if (a.z() < kNear && b.z() < kNear) return;
+    if (a.z() < kNear) a = a + (b - a) * ((kNear - a.z()) / (b.z() - a.z()));
+    if (b.z() < kNear) b = b + (a - b) * ((kNear - b.z()) / (a.z() - b.z()));
+    // Clip in the image by sampling the segment (Liang-Barsky on a projected segment is not linear in
+    // depth; 64 steps along it are plenty for a goal description).
+    constexpr int kSteps = 64;
+    int first = -1, last = -1;
+    for (int i = 0; i <= kSteps; ++i) {
+      const Eigen::Vector2d uv = k.project(a + (b - a) * (double(i) / kSteps));
+      const bool in = uv.x() >= 0 && uv.y() >= 0 && uv.x() <= k.width - 1 && uv.y() <= k.height - 1;
+      if (in && first < 0) first = i;
+      if (in) last = i;
+    }
+    if (first < 0 || last == first) return;
+    const Eigen::Vector3d c = a + (b - a) * (double(first) / kSteps), d = a + (b - a) * (double(last) / kSteps);
+    const Eigen::Vector2d u = k.project(c), v = k.project(d);
+    match::Line l = match::make_line(u.x(), u.y(), v.x(), v.y(), 0);
+    if (l.length < 8.0) return;
+    out.lines.lines.push_back(l);
+    out.end_depths.push_back({float(c.z()), float(d.z())});
+  };
+  for (const match::AdviceShape& s : match::advice_in_goal_frame(advice, scale)) {
+    const double h = s.height_m;
+    if (s.kind == match::AdviceShape::Kind::Segment) {
+      add({s.from.x(), s.from.y(), 0.0}, {s.to.x(), s.to.y(), 0.0});
+      continue;
+    }
+    const Eigen::Vector2d ex(std::cos(s.yaw), std::sin(s.yaw)), ey(-std::sin(s.yaw), std::cos(s.yaw));
+    const Eigen::Vector2d hx = 0.5 * s.size.x() * ex, hy = 0.5 * s.size.y() * ey;
+    const std::array<Eigen::Vector2d, 4> c = {s.centre - hx - hy, s.centre + hx - hy, s.centre + hx + hy, s.centre - hx + hy};
+    std::array<bool, 4> corner_seen{};
+    for (int i = 0; i < 4; ++i) {
+      const Eigen::Vector2d& p = c[size_t(i)];
+      const Eigen::Vector2d& q = c[size_t((i + 1) % 4)];
+      // The corners run counter-clockwise, so a face's outward normal is its edge turned clockwise.
+      const Eigen::Vector2d e = q - p, normal(e.y(), -e.x());
+      if (normal.dot(0.5 * (p + q) - eye) >= 0.0) continue;  // faces away from the camera
+      corner_seen[size_t(i)] = corner_seen[size_t((i + 1) % 4)] = true;
+      add({p.x(), p.y(), 0.0}, {q.x(), q.y(), 0.0});
+      if (std::isfinite(h)) add({p.x(), p.y(), h}, {q.x(), q.y(), h});
+    }
+    if (std::isfinite(h))
+      for (int i = 0; i < 4; ++i)
+        if (corner_seen[size_t(i)]) add({c[size_t(i)].x(), c[size_t(i)].y(), 0.0}, {c[size_t(i)].x(), c[size_t(i)].y(), h});
+  }
+  if (out.lines.lines.size() < 4) {
+    out.lines.lines.clear();
+    out.end_depths.clear();
+  }
+  return out;
+}
+
+match::Advice sketch_scenario(const sim::Scenario& sc, uint64_t seed, const SketchNoise& n) {
+  using sim::rnd::hash;
+  using sim::rnd::uniform;
+  auto u = [&](uint64_t what, uint64_t i) { return uniform(hash({seed, 0x534B45ull, what, i})); };
+  auto round_to = [](double v, double step) { return step * std::round(v / step); };
+  // The drawing's frame: turned and shifted at random, in centimetres that are off by the scale error.
+  const double scale = 1.0 + n.scale_error * (2.0 * u(1, 0) - 1.0);
+  const Pose2 sketch_from_world{200.0 * (2.0 * u(2, 0) - 1.0), 200.0 * (2.0 * u(3, 0) - 1.0), wrap_angle(2.0 * kPi * u(4, 0))};
+  const double units_per_m = 100.0 * scale;
+  auto to_sketch = [&](Eigen::Vector2d p) -> Eigen::Vector2d {
+    const Pose2 r{0, 0, sketch_from_world.theta};
+    return r * (units_per_m * p) + sketch_from_world.translation();
+  };
+  match::Advice a;
+  a.source = fmt::format("{} (sketched, seed {})", sc.source.string(), seed);
+  a.kind = "sketch";
+  a.units_m = 0.01;
+  const Eigen::Vector2d g = to_sketch(sc.robot.goal.translation());
+  a.goal = {g.x(), g.y(), wrap_angle(sc.robot.goal.theta + sketch_from_world.theta)};
+  // Objects left out: the round(leave_out * N) with the smallest draws.
+  const size_t nobj = sc.boxes.size();
+  std::vector<size_t> order(nobj);
+  for (size_t i = 0; i < nobj; ++i) order[i] = i;
+  std::sort(order.begin(), order.end(), [&](size_t x, size_t y) { return u(5, x) < u(5, y); });
+  const size_t omit = size_t(std::lround(n.leave_out * double(nobj)));
+  std::vector<bool> left_out(nobj, false);
+  for (size_t i = 0; i < omit; ++i) left_out[order[i]] = true;
+  for (size_t i = 0; i < nobj; ++i) {
+    if (left_out[i]) continue;
+    const sim::BoxSpec& b = sc.boxes[i];
+    const double r = n.jitter_m * std::sqrt(u(6, i)), phi = 2.0 * kPi * u(7, i);
+    const Eigen::Vector2d centre(b.centre[0] + r * std::cos(phi), b.centre[1] + r * std::sin(phi));
+    match::AdviceShape s;
+    s.kind = match::AdviceShape::Kind::Rect;
+    s.name = b.name.empty() ? fmt::format("object {}", i + 1) : b.name;
+    s.centre = to_sketch(centre);
+    // A person rounds sizes (a panel's thickness up to the rounding step) and angles.
+    const double sx = std::max(n.round_m, round_to(b.size[0], n.round_m)), sy = std::max(n.round_m, round_to(b.size[1], n.round_m));
+    s.size = Eigen::Vector2d(sx, sy) * units_per_m;
+    s.yaw = wrap_angle(round_to(b.yaw, deg2rad(15.0)) + sketch_from_world.theta);
+    s.height_m = std::max(n.round_m, round_to(b.size[2], n.round_m));
+    a.shapes.push_back(std::move(s));
+  }
+  // The walls where they are (the room's shape is what a plan gets right; its scale is off with the rest).
+  const sim::RoomSpec& room = sc.room;
+  const double x0 = room.x_min, x1 = room.x_max, y0 = room.y_min, y1 = room.y_max;
+  const std::array<Eigen::Vector2d, 4> c = {Eigen::Vector2d(x0, y0), Eigen::Vector2d(x1, y0), Eigen::Vector2d(x1, y1), Eigen::Vector2d(x0, y1)};
+  const char* names[] = {"right wall", "far wall", "left wall", "near wall"};
+  for (int i = 0; i < 4; ++i) {
+    match::AdviceShape s;
+    s.kind = match::AdviceShape::Kind::Segment;
+    s.name = names[i];
+    s.from = to_sketch(c[size_t(i)]);
+    s.to = to_sketch(c[size_t((i + 1) % 4)]);
+    a.shapes.push_back(std::move(s));
+  }
+  // Whole units, as a drawing would give them.
+  for (match::AdviceShape& s : a.shapes) {
+    for (Eigen::Vector2d* p : {&s.centre, &s.size, &s.from, &s.to}) *p = p->array().round().matrix();
+    s.yaw = deg2rad(std::round(rad2deg(s.yaw)));
+  }
+  a.goal = {std::round(a.goal.x), std::round(a.goal.y), deg2rad(std::round(rad2deg(a.goal.theta)))};
+  return a;
 }
 
 }  // namespace mrnav::nav

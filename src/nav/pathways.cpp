@@ -145,13 +145,30 @@ match::GridMatchParams acquire_params(const daemon::DaemonConfig& c, DepthInput 
 class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
  public:
   GridPathwayMatcher(std::string name, DepthInput input, const daemon::DaemonConfig& c,
-                     const match::OccupancyGrid& goal, std::shared_ptr<GoalTracker> tracker)
+                     const match::OccupancyGrid& goal, std::shared_ptr<GoalTracker> tracker,
+                     const match::Advice* advice = nullptr, double refine_confidence = 0.0)
       : name_(std::move(name)), input_(input), gate_m_(c.controller.gate_m), gate_rad_(deg2rad(c.controller.gate_deg)),
         obstacle_half_width_m_(c.controller.obstacle_half_width_m),
         camera_(c.camera.intrinsics), mount_(c.camera.mount), params_(input == DepthInput::Flow ? flow_grid_params(c) : grid_params(c)),
-        acquire_(goal, acquire_params(c, input)), track_(goal, grid_match_params(c, true)),
-        max_view_turn_rad_(deg2rad(acquire_params(c, input).max_rotation_deg)), tracker_(std::move(tracker)), goal_(goal) {
+        acquire_p_(acquire_params(c, input)), track_p_(grid_match_params(c, true)),
+        max_view_turn_rad_(deg2rad(acquire_params(c, input).max_rotation_deg)), tracker_(std::move(tracker)), goal_(goal),
+        refine_confidence_(refine_confidence) {
     params_.validate();
+    if (!advice) {
+      set_goal(goal);
+      return;
+    }
+    // Advice (match/advice.hpp): its outlines at each searched scale, with the advice's wide kernel.
+    advice_ = *advice;
+    scales_ = match::advice_scales();
+    match::GridMatchParams a = acquire_p_, t = track_p_;
+    a.sigma_m = t.sigma_m = std::max(a.sigma_m, match::kAdviceSigmaM);
+    for (const double sc : scales_) {
+      const match::OccupancyGrid g = match::advice_grid(*advice, goal.geo, sc);
+      acquire_.emplace_back(g, a);
+      track_.emplace_back(g, t);
+    }
+    chosen_ = scales_.size() / 2;
   }
   const char* name() const override { return name_.c_str(); }
 
@@ -190,7 +207,15 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     const auto prediction = tracker_->goal_in_robot_at(stamp.t_ns);
     std::optional<match::GridMatch> near;
     if (prediction) {
-      if (auto n = track_.match(*current, prediction->inverse())) near = std::move(*n);
+      // Advice: the scales next to the chosen one as well, so the scale follows as the view grows.
+      const size_t lo = chosen_ > 0 ? chosen_ - 1 : 0, hi = std::min(chosen_ + 1, track_.size() - 1);
+      size_t best = chosen_;
+      for (size_t i = lo; i <= hi; ++i)
+        if (auto n = track_[i].match(*current, prediction->inverse()); n && (!near || n->score > near->score)) {
+          near = std::move(*n);
+          best = i;
+        }
+      chosen_ = best;
     }
     std::optional<match::GridMatch> m;
     if (flow && near) {
@@ -203,7 +228,15 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
       if (std::abs(near->goal_in_current.theta) > max_view_turn_rad_) return r;
       m = std::move(near);
     } else {
-      auto global = acquire_.match(*current);
+      // Without an estimate every scale of an advice goal; with one the chosen scale.
+      std::optional<match::GridMatch> global;
+      for (size_t i = 0; i < acquire_.size(); ++i) {
+        if (prediction && i != chosen_) continue;
+        if (auto g = acquire_[i].match(*current); g && (!global || g->score > global->score)) {
+          global = std::move(*g);
+          if (!prediction) chosen_ = i;
+        }
+      }
       if (!global) return r;
       m = std::move(*global);
       if (near) {
@@ -219,6 +252,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     r.overlap = m->overlap;
     r.residual = 1.0 - m->score;
     last_->second = r;
+    if (advice_) refine(*current, r, prediction);
     return r;
   }
 
@@ -250,6 +284,34 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
     }
   }
 
+  void set_goal(const match::OccupancyGrid& goal) {
+    acquire_.clear(), track_.clear();
+    acquire_.emplace_back(goal, acquire_p_);
+    track_.emplace_back(goal, track_p_);
+    scales_ = {1.0};
+    chosen_ = 0;
+    goal_ = goal;
+  }
+
+  // An advice goal is refined with the robot's own view: once kRefineFrames confident matches in a
+  // row of depth measured here (not carried) put the goal within kRefineM, the current grid at the
+  // tracked estimate becomes the goal grid, matched from then on with the recorded-goal kernel.
+  void refine(const match::OccupancyGrid& current, const daemon::MatchResult& r, const std::optional<Pose2>& prediction) {
+    const Pose2 at = prediction.value_or(r.goal_in_robot);
+    const bool ok = prediction && r.confidence >= refine_confidence_ && !r.carried &&
+                    std::hypot(at.x, at.y) <= kRefineM && std::abs(at.theta) <= deg2rad(kRefineDeg);
+    refine_run_ = ok ? refine_run_ + 1 : 0;
+    if (refine_run_ < kRefineFrames) return;
+    spdlog::info("{}: advice goal refined with the view {:.2f} m from it (scale {:.2f}, confidence {:.2f})", name_,
+                 std::hypot(at.x, at.y), scales_[chosen_], r.confidence);
+    set_goal(match::regrid_to_goal(current, at, params_.geometry()));
+    advice_.reset();
+  }
+
+  // Refinement (pathways' tests and docs/advice.md: `mrnav sim advice --bench`) within 1 m and 10 deg
+  // of the goal, after 3 confident matches.
+  static constexpr double kRefineM = 1.0, kRefineDeg = 10.0;
+  static constexpr int kRefineFrames = 3;
   static constexpr double kMaxCarriedTurnRad = 10.0 * kPi / 180.0;  // flow depth turned this far unmeasured: no match
   static constexpr double kFreshM = 0.01, kFreshRad = 1.0 * kPi / 180.0;  // carried less: measured here
   static constexpr double kGlobalMargin = 0.02;  // normalised score by which the global optimum must win
@@ -266,10 +328,16 @@ class GridPathwayMatcher final : public daemon::Matcher, public Pictured {
   std::optional<match::GridBuilder> builder_;
   std::pair<int, int> failed_size_{0, 0};
   uint64_t last_depth_id_ = 0;  // the optic-flow depth last matched
-  match::GridMatcher acquire_, track_;
+  match::GridMatchParams acquire_p_, track_p_;
+  std::vector<match::GridMatcher> acquire_, track_;  // one per scale (one for a recorded goal)
+  std::vector<double> scales_;
+  size_t chosen_ = 0;  // the scale of the last match
   double max_view_turn_rad_;  // flow: the largest turn between the current and the goal's view that is matched
   std::shared_ptr<GoalTracker> tracker_;
   match::OccupancyGrid goal_;  // a copy: the Goal may not outlive the matcher
+  std::optional<match::Advice> advice_;  // until refined
+  double refine_confidence_;
+  int refine_run_ = 0;
   std::optional<std::pair<match::OccupancyGrid, daemon::MatchResult>> last_;  // for the pictures
 };
 
@@ -288,8 +356,10 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
       throw InputError(fmt::format("goal {}: has no occupancy grid for the {} pathway (it has: {})",
                                    goal.source.string(), name, goal.pathways()));
     const bool flow = name == "flow-grid";
-    p.parts.matcher = std::make_unique<GridPathwayMatcher>(name, flow ? DepthInput::Flow : DepthInput::Sensor, config,
-                                                           g->grid, p.tracker);
+    const match::Advice* advice = goal.advice ? &*goal.advice : nullptr;
+    p.parts.matcher = std::make_unique<GridPathwayMatcher>(
+        name, flow ? DepthInput::Flow : DepthInput::Sensor, config, g->grid, p.tracker, advice,
+        flow ? config.controller.flow_min_confidence : config.matcher.min_confidence);
     if (flow) {
       p.parts.gpu.push_back(std::make_unique<FlowGridExtension>(config));
       // Optic flow sees depth only while the camera translates: search by creeping forward too.
@@ -312,12 +382,23 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
     }
     residual = g->residual;
   } else {
-    if (!goal.lines)
+    Goal with_lines;
+    const Goal* lg = &goal;
+    if (!goal.lines && goal.advice) {
+      // Sketch or landmark advice: its edges as the camera would see them from the goal.
+      with_lines = goal;
+      const Intrinsics k = config.camera.intrinsics.scaled(config.pipeline.shape.width, config.pipeline.shape.height);
+      with_lines.lines = advice_lines(*goal.advice, k, config.camera.mount);
+      with_lines.intrinsics = k;
+      if (with_lines.lines->lines.lines.empty()) with_lines.lines.reset();
+      lg = &with_lines;
+    }
+    if (!lg->lines)
       throw InputError(fmt::format("goal {}: has no lines for the line pathway (it has: {})", goal.source.string(),
                                    goal.pathways()));
-    p.parts.matcher = make_line_matcher(config, goal, p.tracker);
+    p.parts.matcher = make_line_matcher(config, *lg, p.tracker);
     p.parts.gpu.push_back(std::make_unique<FlfExtension>(flf_params(config)));
-    residual = goal.lines->residual;
+    residual = lg->lines->residual;
   }
   auto controller = std::make_unique<GoToPoseController>(cp, p.tracker, residual);
   p.controller = controller.get();

@@ -4,3 +4,4 @@
 mrnav_add_test(test_nav_units SOURCES test_controller.cpp test_goal.cpp test_line_registration.cpp LIBS mrnav_nav LABELS nav)
 mrnav_add_test(test_nav_closed_loop SOURCES test_closed_loop.cpp LIBS mrnav_nav LABELS nav sim)
 mrnav_add_test(test_nav_flow_grid SOURCES test_flow_grid.cpp LIBS mrnav_nav LABELS nav sim)
+mrnav_add_test(test_nav_advice SOURCES test_advice_goal.cpp LIBS mrnav_nav LABELS nav sim)

@@ -23,7 +23,7 @@ namespace {
 
 // Options shared by run and sweep.
 struct MissionArgs {
-  std::string scenario, pathway = "depth-grid", config, size, goal, record_goal, plot;
+  std::string scenario, pathway = "depth-grid", config, size, goal, advice, record_goal, plot;
   double fps = 10.0, latency = 0.1;
   bool json = false;
 };
@@ -39,7 +39,8 @@ void add_mission_options(CLI::App& cmd, MissionArgs& a) {
   cmd.add_option("--size", a.size, "Working image size WxH (default: the config's pipeline size, 320x240)");
   cmd.add_option("--fps", a.fps, "Perception rate, frames per simulated second")->capture_default_str();
   cmd.add_option("--latency", a.latency, "Pipeline latency, capture to command, simulated seconds")->capture_default_str();
-  cmd.add_option("--goal", a.goal, "Goal file (recorded goal or advice); default: recorded at the scenario's goal");
+  auto* goal = cmd.add_option("--goal", a.goal, "Goal file (recorded goal or advice); default: recorded at the scenario's goal");
+  cmd.add_option("--advice", a.advice, "Advice goal: a sketch or landmark file (docs/advice.md)")->excludes(goal);
   cmd.add_option("--record-goal", a.record_goal, "Save the goal the mission uses to this file (goal.json + files beside it)");
   cmd.add_flag("--json", a.json, "Print one JSON object");
 }
@@ -69,7 +70,10 @@ Prepared prepare(const MissionArgs& a) {
   p.options.pathway = a.pathway;
   p.options.fps = a.fps;
   p.options.latency_s = a.latency;
-  p.options.goal_file = a.goal;
+  p.options.goal_file = a.advice.empty() ? a.goal : a.advice;
+  if (!a.advice.empty() && !nav::load_goal(a.advice).advice)
+    throw InputError(fmt::format("--advice {}: not a sketch or landmark file (\"format\": \"mrnav-sketch\" or "
+                                 "\"mrnav-landmarks\"; use --goal for other goals)", a.advice));
   p.options.record_goal = a.record_goal;
   return p;
 }

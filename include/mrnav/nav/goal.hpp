@@ -25,7 +25,10 @@
 //
 // load_goal also takes an advice file directly: a line JSON (a "lines" key) is a goal for the line
 // pathway, a map JSON (an "image" key) or a map picture (.png/.pgm, cell size advice_cell_m) a goal for
-// both grid pathways.
+// both grid pathways; a sketch or landmark file ("format": "mrnav-sketch" / "mrnav-landmarks",
+// docs/advice.md) a goal for every pathway: the grid pathways match it at several scales and refine
+// it with their own view near the goal (pathways.cpp), the line pathway gets its outlines' edges as
+// goal lines (advice_lines).
 #include <filesystem>
 #include <limits>
 #include <optional>
@@ -37,6 +40,7 @@
 #include "mrnav/match/advice.hpp"
 #include "mrnav/match/grid.hpp"
 #include "mrnav/nav/line_registration.hpp"
+#include "mrnav/sim/scenario.hpp"
 
 namespace mrnav::nav {
 
@@ -55,7 +59,7 @@ struct GoalLines {
 
 struct Goal {
   std::filesystem::path source;  // the file it was loaded from (empty for a goal made in memory)
-  std::string kind = "recorded";  // recorded | advice-lines | advice-map
+  std::string kind = "recorded";  // recorded | advice-lines | advice-map | advice-sketch | advice-landmarks
   std::optional<Pose2> world_pose;
   std::optional<Intrinsics> intrinsics;  // of the recorded views (the pipeline's working size)
   std::optional<CameraMount> mount;
@@ -63,6 +67,9 @@ struct Goal {
   std::optional<GoalGrid> flow_grid;
   std::optional<GoalLines> lines;
   ImageU8 view;  // the goal image; empty when not recorded
+  // Sketch or landmark advice: the grids above are its outlines at scale 1, for pictures and for
+  // pathways that take one grid; the grid pathways match the advice itself at several scales.
+  std::optional<match::Advice> advice;
 
   // The grid of a grid pathway ("depth-grid", "flow-grid"), nullptr when this goal has none.
   const GoalGrid* grid(const std::string& pathway) const;
@@ -72,6 +79,25 @@ struct Goal {
 
 // Throws InputError naming the file and the field for anything malformed or missing.
 Goal load_goal(const std::filesystem::path& path, double advice_cell_m = 0.05);
+// The goal lines of sketch or landmark advice as the camera would see them from the goal, at `scale`:
+// the floor outline of every rectangle's faces turned towards the camera, its vertical corners and top
+// edges where its height is given, and the floor line of every segment (a wall's foot); each line with
+// its end depths, clipped to the image. Too few (under 4) visible lines: an empty set.
+GoalLines advice_lines(const match::Advice& advice, const Intrinsics& k, const CameraMount& mount, double scale = 1.0);
+
+// How a person would sketch a scenario (for tests and benchmarks): the room's walls and its boxes and
+// panels, each object's centre moved by up to jitter_m (uniform in a disc), sizes rounded to round_m,
+// yaws to 15 degrees, round(leave_out * objects) of them left out, the whole drawn with its scale off
+// by up to scale_error (uniform), in its own frame (turned and shifted at random), in centimetres, the
+// goal marked exactly where the scenario's goal is in that frame. Deterministic per seed.
+struct SketchNoise {
+  double jitter_m = 0.2;
+  double round_m = 0.1;
+  double leave_out = 0.2;
+  double scale_error = 0.1;
+};
+match::Advice sketch_scenario(const sim::Scenario& scenario, uint64_t seed, const SketchNoise& noise = {});
+
 // Writes the representation files and then the goal file, each atomically. Throws Error when a file
 // cannot be written.
 void save_goal(const std::filesystem::path& path, const Goal& goal);
