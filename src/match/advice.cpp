@@ -372,14 +372,16 @@ Advice read_advice_json(const fs::path& path) { return parse_advice_json(io::rea
 
 json advice_to_json(const Advice& a) {
   // Landmarks are written as a sketch in the goal's frame (both load as the same outlines).
+  // Degrees to 1e-6 (a yaw read in whole degrees comes back as 10.999999999999998 otherwise).
+  auto deg = [](double rad) { return std::round(rad2deg(rad) * 1e6) / 1e6; };
   auto pt = [](const Eigen::Vector2d& p) { return json::array({p.x(), p.y()}); };
   json j = {{"format", "mrnav-sketch"}, {"version", 1}, {"units_m", a.units_m},
-            {"goal", {{"at", pt(a.goal.translation())}, {"heading_deg", rad2deg(a.goal.theta)}}}};
+            {"goal", {{"at", pt(a.goal.translation())}, {"heading_deg", deg(a.goal.theta)}}}};
   json rects = json::array(), segs = json::array();
   for (const AdviceShape& s : a.shapes) {
     json o = {{"name", s.name}};
     if (s.kind == AdviceShape::Kind::Rect) {
-      o.update({{"centre", pt(s.centre)}, {"size", pt(s.size)}, {"yaw_deg", rad2deg(s.yaw)}});
+      o.update({{"centre", pt(s.centre)}, {"size", pt(s.size)}, {"yaw_deg", deg(s.yaw)}});
     } else {
       o.update({{"from", pt(s.from)}, {"to", pt(s.to)}});
     }

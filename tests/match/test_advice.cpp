@@ -292,7 +292,7 @@ TEST(AdviceGrid, OutlinesAtTheirScale) {
     EXPECT_TRUE(near(3.0 * scale, 0.5 * scale));  // the left edge
     EXPECT_FALSE(near(2.0 * scale, 0.0));        // in front of it
   }
-  EXPECT_EQ(advice_scales().size(), 9u);
+  EXPECT_EQ(advice_scales().size(), 17u);
   EXPECT_DOUBLE_EQ(advice_scales().front(), 0.8);
   EXPECT_DOUBLE_EQ(advice_scales().back(), 1.2);
 }

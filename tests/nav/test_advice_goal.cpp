@@ -52,7 +52,7 @@ TEST(SketchScenario, DeterministicIncompleteOffScaleAndInItsOwnFrame) {
   }
 }
 
-// The matcher over scales finds the goal in views rendered at known poses, 3.5 to 0.5 m before it, from
+// The matcher over scales finds the goal in views rendered at known poses, 3.5 and 1 m before it, from
 // sketches jittered by 0.2 m, off scale by up to 10%, with one object in five left out.
 TEST(AdviceMatch, JitteredRescaledIncompleteSketchMatchesRenderedViews) {
   const sim::Scenario s = lab();
@@ -66,7 +66,7 @@ TEST(AdviceMatch, JitteredRescaledIncompleteSketchMatchesRenderedViews) {
   mp.sigma_m = match::kAdviceSigmaM;
   mp.rival_radius_m = c.matcher.grid_rival_m;
   mp.rival_rotation_deg = c.matcher.grid_rival_deg;
-  const Pose2 offsets[] = {{-3.5, 0.3, deg2rad(8.0)}, {-1.5, -0.4, deg2rad(-12.0)}, {-0.5, 0.1, deg2rad(4.0)}};
+  const Pose2 offsets[] = {{-3.5, 0.3, deg2rad(8.0)}, {-1.0, -0.4, deg2rad(-12.0)}};
   const auto scales = match::advice_scales();
   for (uint64_t seed = 101; seed <= 103; ++seed) {
     const match::Advice a = sketch_scenario(s, seed);

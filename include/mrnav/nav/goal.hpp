@@ -85,8 +85,9 @@ Goal load_goal(const std::filesystem::path& path, double advice_cell_m = 0.05);
 // its end depths, clipped to the image. Too few (under 4) visible lines: an empty set.
 GoalLines advice_lines(const match::Advice& advice, const Intrinsics& k, const CameraMount& mount, double scale = 1.0);
 
-// How a person would sketch a scenario (for tests and benchmarks): the room's walls and its boxes and
-// panels, each object's centre moved by up to jitter_m (uniform in a disc), sizes rounded to round_m,
+// How a person would sketch a scenario (for tests and benchmarks): the room's walls (in place: a plan
+// gets the room's shape right) and its boxes and panels, each centre moved by up to jitter_m (uniform
+// in a disc), sizes rounded to round_m,
 // yaws to 15 degrees, round(leave_out * objects) of them left out, the whole drawn with its scale off
 // by up to scale_error (uniform), in its own frame (turned and shifted at random), in centimetres, the
 // goal marked exactly where the scenario's goal is in that frame. Deterministic per seed.
