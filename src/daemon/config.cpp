@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 
 #include <fmt/core.h>
 
@@ -42,6 +43,7 @@ void read_robot(const Table& t, DaemonConfig::Robot& r) {
   r.sync_attempts = int_key(t, "sync_attempts", r.sync_attempts, {1, 100});
   r.drive = t.string("drive", r.drive, {"vel-rvel", "vel2"});
   r.enable_motors = t.boolean("enable_motors", r.enable_motors);
+  r.state_dir = t.string("state_dir", r.state_dir);
   r.sonar = t.boolean("sonar", r.sonar);
   r.sonar_stop_m = t.number("sonar_stop_m", r.sonar_stop_m, {0, 3});
   r.sonar_margin_m = t.number("sonar_margin_m", r.sonar_margin_m, {0, 0.5});
@@ -272,6 +274,10 @@ void apply_overrides(DaemonConfig& c, const Overrides& o) {
     c.source.spec = *o.source;
   }
   if (o.goal) c.goal.file = *o.goal;
+  if (o.state_dir) {
+    if (o.state_dir->empty()) throw InputError("--state-dir: empty path");
+    c.robot.state_dir = *o.state_dir;
+  }
   if (o.log_level) {
     if (!log::valid_level(*o.log_level))
       throw InputError(fmt::format("--log-level '{}': not one of trace, debug, info, warn, error, off", *o.log_level));
@@ -313,8 +319,19 @@ MotorOptions motor_options(const DaemonConfig& c) {
   m.sonar_stop_m = c.robot.sonar ? c.robot.sonar_stop_m : 0.0;
   m.sonar_margin_m = c.robot.sonar_margin_m;
   m.sonar_max_age_ns = c.robot.sonar_max_age_ms * kMs;
-  if (c.robot.decel_mps2 > 0) m.sonar_decel_mps2 = c.robot.decel_mps2;
+  if (c.robot.decel_mps2 > 0) m.sonar_decel_mps2 = m.stop_decel_mps2 = c.robot.decel_mps2;
   return m;
 }
+
+std::filesystem::path state_dir(const DaemonConfig& c) {
+  if (!c.robot.state_dir.empty()) return c.robot.state_dir;
+  if (const char* env = std::getenv("STATE_DIRECTORY"); env && *env) {
+    const std::string_view v(env);
+    return std::filesystem::path(std::string(v.substr(0, v.find(':'))));  // systemd joins several with ':'
+  }
+  return {};
+}
+
+std::filesystem::path motors_marker(const std::filesystem::path& dir) { return dir / "motors-armed"; }
 
 }  // namespace mrnav::daemon

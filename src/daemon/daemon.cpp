@@ -2,9 +2,13 @@
 
 #include <pthread.h>
 #include <signal.h>
+#include <sys/mman.h>
+#include <unistd.h>
 #include <systemd/sd-daemon.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <map>
 
@@ -43,7 +47,7 @@ void register_pathway(const std::string& name, PathwayFactory factory) {
 void block_signals() {
   sigset_t s;
   sigemptyset(&s);
-  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) sigaddset(&s, sig);
+  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGUSR2, SIGHUP}) sigaddset(&s, sig);
   pthread_sigmask(SIG_BLOCK, &s, nullptr);
   // A write to a closed socket must come back as EPIPE, not kill the process.
   signal(SIGPIPE, SIG_IGN);
@@ -94,7 +98,29 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock)
   outputs_.resize(output_queue_.pool_size());
 
   notify("STATUS=starting: robot handshake");
-  const robot::PioneerOptions popt = pioneer_options(config_);
+  robot::PioneerOptions popt = pioneer_options(config_);
+  if (popt.enable_motors) {
+    const std::filesystem::path dir = state_dir(config_);
+    if (dir.empty()) {
+      spdlog::warn("robot: no state directory (robot.state_dir or $STATE_DIRECTORY): an unclean exit will not keep "
+                   "the motors disabled at the next start");
+    } else {
+      motors_marker_ = motors_marker(dir);
+      std::error_code ec;
+      if (std::filesystem::exists(motors_marker_, ec)) {
+        popt.enable_motors = false;
+        motors_held_ = true;
+        spdlog::error("robot: the last run did not end cleanly ({} is still there): the motors stay disabled until "
+                      "the operator confirms them (SIGUSR2 to this mrnavd, or `mrnavd --confirm-motors` and a restart)",
+                      motors_marker_.string());
+      } else if (!arm_motors()) {
+        popt.enable_motors = false;
+        motors_held_ = true;
+      }
+    }
+  } else {
+    spdlog::info("robot: motors not enabled (robot.enable_motors = false)");
+  }
   auto stream = robot::open_stream(config_.robot.port, config_.robot.baud);
   spdlog::info("robot: connecting on {}", stream->name());
   robot_ = std::make_unique<robot::Pioneer>(std::move(stream), popt);
@@ -104,6 +130,8 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock)
                st.motors_enabled ? "enabled" : "disabled", st.odometry.x, st.odometry.y, rad2deg(st.odometry.theta));
   motor_loop_ = std::make_unique<MotorLoop>(*robot_, commands_, odometry_, motor_options(config_), &profile_);
   motor_loop_->also_publish_odometry(&gpu_odometry_);
+  motor_loop_->publish_for_main(&main_state_, &robot_counters_);
+  motor_loop_->set_log_queue(&motor_log_);
   motor_thread_ = std::make_unique<MotorThread>(*motor_loop_, *robot_, clock_, motor_waker_, config_.motor.realtime_priority);
 }
 
@@ -115,6 +143,26 @@ Daemon::~Daemon() {
   }
   for (auto& t : threads_)
     if (t.joinable()) t.join();
+}
+
+bool Daemon::arm_motors() {
+  std::error_code ec;
+  std::filesystem::create_directories(motors_marker_.parent_path(), ec);
+  const std::string tmp = motors_marker_.string() + ".tmp";
+  std::FILE* f = std::fopen(tmp.c_str(), "w");
+  bool ok = f && std::fprintf(f, "mrnavd pid %d enabled the motors; removed when it ends cleanly\n", int(::getpid())) > 0;
+  if (f) ok = std::fclose(f) == 0 && ok;
+  if (ok) {
+    std::filesystem::rename(tmp, motors_marker_, ec);
+    ok = !ec;
+  }
+  if (!ok) {
+    spdlog::error("robot: cannot write {} ({}): the motors stay disabled", motors_marker_.string(),
+                  ec ? ec.message() : std::strerror(errno));
+    return false;
+  }
+  motors_armed_ = true;
+  return true;
 }
 
 void Daemon::request_stop(const std::string& why, int exit_status) {
@@ -275,6 +323,10 @@ bool Daemon::threads_healthy(int64_t now, std::string& stalled) const {
 int Daemon::run() {
   const int64_t start = clock_.now_ns();
   heartbeat_capture_ = heartbeat_gpu_ = heartbeat_matcher_ = start;
+  // Everything is allocated and loaded by now: lock it in memory so that the motor thread never waits
+  // on a page fault (best effort: a user without CAP_IPC_LOCK or a large enough RLIMIT_MEMLOCK cannot).
+  if (::mlockall(MCL_CURRENT) == 0) spdlog::info("memory locked (mlockall)");
+  else spdlog::warn("mlockall refused ({}): the motor thread may wait on page faults", std::strerror(errno));
   motor_thread_->start([this](const std::string& why) {
     spdlog::error("robot link lost: {}", why);
     request_stop(fmt::format("robot link lost: {}", why), kExitFailed);
@@ -292,7 +344,7 @@ int Daemon::run() {
 
   sigset_t signals;
   sigemptyset(&signals);
-  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGHUP}) sigaddset(&signals, sig);
+  for (int sig : {SIGTERM, SIGINT, SIGUSR1, SIGUSR2, SIGHUP}) sigaddset(&signals, sig);
   const int64_t summary_period = static_cast<int64_t>(config_.log.summary_s * 1e9);
   int64_t next_summary = start + summary_period;
   int64_t next_watchdog = start;
@@ -301,6 +353,7 @@ int Daemon::run() {
     const int64_t tick_ms = watchdog ? std::clamp<int64_t>(watchdog_period / kMs / 2, 10, 100) : 100;
     timespec ts{0, static_cast<long>(tick_ms * kMs)};
     const int sig = sigtimedwait(&signals, nullptr, &ts);
+    motor_log_.drain();
     if (sig == SIGTERM || sig == SIGINT) {
       spdlog::info("{} received: stopping", sig == SIGTERM ? "SIGTERM" : "SIGINT");
       request_stop(sig == SIGTERM ? "SIGTERM" : "SIGINT", kExitOk);
@@ -308,6 +361,16 @@ int Daemon::run() {
     }
     if (sig == SIGUSR1)
       for (const auto& line : dump_lines(profile_.snapshot())) spdlog::info("{}", line);
+    if (sig == SIGUSR2) {
+      if (!motors_held_) {
+        spdlog::info("SIGUSR2: the motors need no confirmation");
+      } else if (arm_motors()) {
+        motors_held_ = false;
+        spdlog::info("SIGUSR2: motors confirmed by the operator: ENABLE 1");
+        motor_loop_->request_enable_motors();
+        motor_waker_.notify();
+      }
+    }
     if (sig == SIGHUP) spdlog::info("SIGHUP: configuration reload is not supported; restart mrnavd to apply changes");
 
     const int64_t now = clock_.now_ns();
@@ -328,10 +391,14 @@ int Daemon::run() {
     }
     if (summary_period > 0 && now >= next_summary) {
       profile_.dropped_queue.store(frame_queue_.dropped() + output_queue_.dropped());
-      const auto& c = robot_->counters();
+      // The driver is the motor thread's: its state and counters come through the mailboxes.
+      robot::Pioneer::Counters c;
+      robot::RobotState st;
+      robot_counters_.read(c);
+      main_state_.read(st);
       spdlog::info("pipeline: {}; robot: battery {:.1f} V, {} SIPs, {} bad checksums, {} resync bytes",
-                   summary_line(profile_.snapshot()), robot_->state().battery_v, robot_->state().sips,
-                   c.reader.bad_checksum, c.reader.garbage_bytes);
+                   summary_line(profile_.snapshot()), st.battery_v, st.sips, c.reader.bad_checksum,
+                   c.reader.garbage_bytes);
       next_summary = now + summary_period;
     }
   }
@@ -347,6 +414,7 @@ int Daemon::run() {
   // The robot first: zero velocity, STOP, CLOSE (the motor thread does it and returns).
   motor_thread_->stop();
   motor_thread_->join();
+  motor_log_.drain();
   stop_.store(true);
   gpu_waker_.notify();
   matcher_waker_.notify();
@@ -355,6 +423,11 @@ int Daemon::run() {
   profile_.dropped_queue.store(frame_queue_.dropped() + output_queue_.dropped());
   spdlog::info("pipeline at exit: {}", summary_line(profile_.snapshot()));
   if (status == kExitOk && !motor_thread_->clean_shutdown()) status = kExitFailed;
+  if (status == kExitOk && motors_armed_ && !motors_marker_.empty()) {
+    std::error_code ec;
+    std::filesystem::remove(motors_marker_, ec);
+    if (ec) spdlog::warn("could not remove {}: {}", motors_marker_.string(), ec.message());
+  }
   spdlog::info("mrnavd stopped ({}), exit status {}", reason, status);
   return status;
 }

@@ -24,6 +24,7 @@ const char* to_string(StopReason r) {
     case StopReason::PipelineFault: return "pipeline fault";
     case StopReason::Stall: return "wheel stall";
     case StopReason::Bumper: return "bumper pressed";
+    case StopReason::WriteFault: return "a write to the robot failed";
     case StopReason::Shutdown: return "shutdown";
   }
   return "?";
@@ -33,7 +34,12 @@ MotorLoop::MotorLoop(robot::Pioneer& robot, Latest<MotorCommand>& commands, Late
                      const MotorOptions& options, Profile* profile)
     : robot_(robot), commands_(commands), odometry_(odometry), options_(options), profile_(profile) {}
 
+namespace {
+double fastest_wheel(const robot::RobotState& s) { return std::max(std::abs(s.left_mps), std::abs(s.right_mps)); }
+}  // namespace
+
 MotorLoop::Step MotorLoop::step(int64_t now_ns) {
+  using spdlog::level::debug, spdlog::level::info, spdlog::level::warn, spdlog::level::err;
   if (!link_failure_.empty()) return {false, now_ns};
   if (!robot_.poll(now_ns)) {
     link_failure_ = robot_.link_error();
@@ -44,10 +50,17 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
     link_failure_ = fmt::format("the robot has sent nothing for {:.0f} ms", ns_to_ms(now_ns - last_rx));
     return {false, now_ns};
   }
+  if (robot_.last_tx_ns() > 0 && now_ns - robot_.last_tx_ns() > options_.sip_timeout_ns) {
+    link_failure_ = fmt::format("no command has gone out whole to the robot for {:.0f} ms ({} writes failed)",
+                                ns_to_ms(now_ns - robot_.last_tx_ns()), robot_.counters().write_failures);
+    return {false, now_ns};
+  }
   const robot::RobotState& state = robot_.state();
   if (state.sips != published_sips_) {
     odometry_.write(state);
     if (odometry2_) odometry2_->write(state);
+    if (state3_) state3_->write(state);
+    if (counters_) counters_->write(robot_.counters());
     published_sips_ = state.sips;
   }
 
@@ -58,6 +71,7 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
 
   StopReason reason = StopReason::None;
   if (faults_.load(std::memory_order_acquire) != 0) reason = StopReason::PipelineFault;
+  else if (owe_stop_) reason = StopReason::WriteFault;
   else if (generation == 0) reason = StopReason::NoCommand;
   else if (now_ns - command_.issued_ns > options_.command_timeout_ns) reason = StopReason::Stale;
   else if (options_.stop_on_stall && (state.left_stall || state.right_stall)) reason = StopReason::Stall;
@@ -66,15 +80,15 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
   if (reason != reason_ || !reason_logged_) {
     // One line per change of state, not per step.
     if (reason == StopReason::None) {
-      if (reason_ == StopReason::NoCommand) spdlog::info("motor: first command from the pipeline");
-      else spdlog::info("motor: commands flowing again after the stop ({})", to_string(reason_));
+      if (reason_ == StopReason::NoCommand) log(log_, info, "motor: first command from the pipeline");
+      else log(log_, info, "motor: commands flowing again after the stop ({})", to_string(reason_));
     } else if (reason == StopReason::Stale) {
-      spdlog::warn("motor: stop: the newest command is {:.0f} ms old (timeout {:.0f} ms)",
-                   ns_to_ms(now_ns - command_.issued_ns), ns_to_ms(options_.command_timeout_ns));
+      log(log_, warn, "motor: stop: the newest command is {:.0f} ms old (timeout {:.0f} ms)",
+          ns_to_ms(now_ns - command_.issued_ns), ns_to_ms(options_.command_timeout_ns));
     } else if (reason == StopReason::NoCommand) {
-      spdlog::debug("motor: holding still until the first command");
+      log(log_, debug, "motor: holding still until the first command");
     } else {
-      spdlog::warn("motor: stop: {}", to_string(reason));
+      log(log_, warn, "motor: stop: {}", to_string(reason));
     }
     if (reason != StopReason::None && reason_ == StopReason::None) ++stops_;
     reason_ = reason;
@@ -92,12 +106,37 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
 
   const auto units = robot_.velocity_units(v, w);
   const auto& sent = robot_.last_velocity();
-  const bool changed = !sent.valid || units.first != sent.a || units.second != sent.b;
+  const bool zero = units.first == 0 && units.second == 0;
+  const bool changed = owe_stop_ || !sent.valid || units.first != sent.a || units.second != sent.b;
   const bool stopping = reason != StopReason::None || (holds(sonar_hold_) && v == 0.0);
+  // A zero in force while a SIP newer than the last check still reports a wheel turning: send it again.
+  const bool stop_unfollowed = zero && !changed && stop_sent_ns_ >= 0 && state.sips != stop_checked_sips_ &&
+                               fastest_wheel(state) > 0.0;
+  if (zero && !changed && stop_sent_ns_ >= 0) stop_checked_sips_ = state.sips;
+  if (stop_unfollowed) {
+    const double allowed_s = stop_speed_mps_ / std::max(options_.stop_decel_mps2, 0.05) + ns_to_s(options_.stop_slack_ns);
+    if (now_ns - stop_sent_ns_ > static_cast<int64_t>(allowed_s * 1e9)) {
+      robot_.send(robot::arcos::command(robot::arcos::Cmd::EStop), now_ns);
+      link_failure_ = fmt::format("the robot did not follow the stop: wheels at {:.0f}/{:.0f} mm/s {:.0f} ms after the "
+                                  "zero setpoint (it stops from {:.0f} mm/s within {:.0f} ms); E_STOP sent",
+                                  state.left_mps * 1e3, state.right_mps * 1e3, ns_to_ms(now_ns - stop_sent_ns_),
+                                  stop_speed_mps_ * 1e3, allowed_s * 1e3);
+      return {false, now_ns};
+    }
+  }
+  if (enable_request_.exchange(false, std::memory_order_acq_rel)) {
+    robot_.send(robot::arcos::command_int(robot::arcos::Cmd::Enable, 1), now_ns);
+    log(log_, info, "motor: ENABLE 1 sent (confirmed by the operator)");
+  }
   int64_t next = now_ns + 100'000'000;
   if (changed) {
-    if (stopping || now_ns - sent.t_ns >= options_.min_interval_ns) robot_.send_velocity(v, w, now_ns);
+    if (stopping || zero || now_ns - sent.t_ns >= options_.min_interval_ns) robot_.send_velocity(v, w, now_ns);
     else next = std::min(next, sent.t_ns + options_.min_interval_ns);
+  } else if (stop_unfollowed) {
+    if (stop_resends_++ == 0 || stop_resends_ % 100 == 0)
+      log(log_, warn, "motor: the wheels report {:.0f}/{:.0f} mm/s after the stop: stop sent again ({} times)",
+          state.left_mps * 1e3, state.right_mps * 1e3, stop_resends_);
+    robot_.send_velocity(v, w, now_ns);
   } else if (now_ns - sent.t_ns >= options_.refresh_ns) {
     robot_.send_velocity(v, w, now_ns);
   } else if (now_ns - robot_.last_tx_ns() >= options_.pulse_ns) {
@@ -106,6 +145,28 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
   if (!robot_.link_ok()) {
     link_failure_ = robot_.link_error();
     return {false, now_ns};
+  }
+  if (robot_.take_write_fault()) {
+    // The robot may hold half a packet and has not got the command: a whole stop goes out next, soon.
+    if (!owe_stop_) log(log_, warn, "motor: a write to the robot timed out: stopping, retrying in {:.0f} ms",
+                        ns_to_ms(options_.write_retry_ns));
+    owe_stop_ = true;
+    return {true, now_ns + options_.write_retry_ns};
+  }
+  if (owe_stop_ && zero) {
+    owe_stop_ = false;
+    log(log_, info, "motor: a whole stop went out after the write fault");
+  }
+  // Track the zero setpoint in force (its time and the speed the robot had to stop from).
+  const auto& after = robot_.last_velocity();
+  if (after.valid && after.a == 0 && after.b == 0) {
+    if (stop_sent_ns_ < 0) {
+      stop_sent_ns_ = after.t_ns;
+      stop_speed_mps_ = fastest_wheel(state);
+      stop_checked_sips_ = state.sips;
+    }
+  } else {
+    stop_sent_ns_ = -1;
   }
   next = std::min(next, robot_.last_tx_ns() + options_.pulse_ns);
   next = std::min(next, robot_.last_velocity().t_ns + options_.refresh_ns);
@@ -137,15 +198,15 @@ double MotorLoop::sonar_guard(double v, double w, const robot::RobotState& state
     if (hold == SonarHold::NoEcho) {
       const robot::SonarEcho& e = state.sonar[size_t(c.stale)];
       if (e.t_ns == 0)
-        spdlog::warn("motor: sonar: holding {} motion: sonar {} has not echoed yet", way, c.stale);
+        log(log_, spdlog::level::warn, "motor: sonar: holding {} motion: sonar {} has not echoed yet", way, c.stale);
       else
-        spdlog::warn("motor: sonar: holding {} motion: sonar {} has not echoed for {:.0f} ms (limit {:.0f})", way,
+        log(log_, spdlog::level::warn, "motor: sonar: holding {} motion: sonar {} has not echoed for {:.0f} ms (limit {:.0f})", way,
                      c.stale, ns_to_ms(now_ns - e.t_ns), ns_to_ms(options_.sonar_max_age_ns));
     } else if (hold == SonarHold::Blocked) {
-      spdlog::warn("motor: sonar: holding {} motion: an echo {:.2f} m {} (sonar {}; stop at {:.2f} m)", way, c.free_m,
+      log(log_, spdlog::level::warn, "motor: sonar: holding {} motion: an echo {:.2f} m {} (sonar {}; stop at {:.2f} m)", way, c.free_m,
                    dir > 0 ? "ahead" : "behind", c.nearest, options_.sonar_stop_m);
     } else if (was_held) {
-      spdlog::info("motor: sonar: {} motion free again ({:.2f} m)", way, c.free_m);
+      log(log_, spdlog::level::info, "motor: sonar: {} motion free again ({:.2f} m)", way, c.free_m);
     }
     if (holds(hold) && !was_held) ++sonar_holds_;
     sonar_hold_ = hold;
@@ -156,7 +217,8 @@ double MotorLoop::sonar_guard(double v, double w, const robot::RobotState& state
 bool MotorLoop::shutdown(int64_t now_ns) {
   reason_ = StopReason::Shutdown;
   target_v_ = target_w_ = 0.0;
-  if (!robot_.link_ok()) return false;
+  // A robot that reset still takes the stop sequence; only a failed write path makes it pointless.
+  if (!robot_.can_write()) return false;
   return robot_.shutdown(now_ns);
 }
 
@@ -196,11 +258,12 @@ void MotorThread::join() {
 
 void MotorThread::run(std::function<void(const std::string&)> on_link_lost) {
   pthread_setname_np(pthread_self(), "mrnav-motor");
+  LogQueue* q = loop_.log_queue();
   if (priority_ > 0) {
     if (const std::string why = set_realtime_priority(priority_); why.empty())
-      spdlog::info("motor thread: real-time priority SCHED_FIFO {}", priority_);
+      log(q, spdlog::level::info, "motor thread: real-time priority SCHED_FIFO {}", priority_);
     else
-      spdlog::warn("motor thread: real-time priority {} refused: {}; running at normal priority", priority_, why);
+      log(q, spdlog::level::warn, "motor thread: real-time priority {} refused: {}; running at normal priority", priority_, why);
   }
   std::string lost;
   try {
@@ -222,10 +285,10 @@ void MotorThread::run(std::function<void(const std::string&)> on_link_lost) {
   }
   if (lost.empty()) {
     clean_shutdown_ = loop_.shutdown(clock_.now_ns());
-    if (clean_shutdown_) spdlog::info("motor: robot stopped, STOP and CLOSE sent");
-    else spdlog::warn("motor: could not send STOP/CLOSE: {}", robot_.link_error());
-  } else {
-    loop_.shutdown(clock_.now_ns());
+    if (clean_shutdown_) log(q, spdlog::level::info, "motor: robot stopped, STOP and CLOSE sent");
+    else log(q, spdlog::level::warn, "motor: could not send STOP/CLOSE: {}", robot_.link_error());
+  } else if (loop_.shutdown(clock_.now_ns())) {
+    log(q, spdlog::level::info, "motor: robot stopped, STOP and CLOSE sent after: {}", lost);
   }
   running_ = false;
   if (!lost.empty() && on_link_lost) on_link_lost(lost);

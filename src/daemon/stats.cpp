@@ -8,16 +8,28 @@
 
 namespace mrnav::daemon {
 
-Percentiles Profile::Ring::percentiles() const {
-  const size_t count = std::min<uint64_t>(n, kWindow);
-  if (count == 0) return {};
-  std::vector<double> x(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(count));
+namespace {
+Percentiles percentiles_of(std::vector<double> x) {
+  if (x.empty()) return {};
   Percentiles p;
   p.p50 = stats::percentile(x, 50);
   p.p90 = stats::percentile(x, 90);
   p.p99 = stats::percentile(x, 99);
   p.max = *std::max_element(x.begin(), x.end());
   return p;
+}
+}  // namespace
+
+Percentiles Profile::Ring::percentiles() const {
+  const size_t count = std::min<uint64_t>(n, kWindow);
+  return percentiles_of(std::vector<double>(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(count)));
+}
+
+Percentiles Profile::AtomicRing::percentiles() const {
+  const size_t count = std::min<uint64_t>(n.load(std::memory_order_acquire), kWindow);
+  std::vector<double> x(count);
+  for (size_t i = 0; i < count; ++i) x[i] = v[i].load(std::memory_order_relaxed);
+  return percentiles_of(std::move(x));
 }
 
 void Profile::record(std::string_view stage, double cpu_ms, double gpu_ms) {
@@ -44,10 +56,7 @@ void Profile::record(std::string_view stage, double cpu_ms, double gpu_ms) {
   }
 }
 
-void Profile::record_latency(double ms) {
-  std::lock_guard lock(mutex_);
-  latency_.push(ms);
-}
+void Profile::record_latency(double ms) { latency_.push(ms); }
 
 void Profile::frame_processed_by_gpu(int64_t t_ns) {
   std::lock_guard lock(mutex_);
@@ -62,7 +71,7 @@ ProfileSnapshot Profile::snapshot() const {
       out.stages.push_back({s.name, s.count, s.cpu.percentiles(), s.has_gpu ? s.gpu.percentiles() : Percentiles{},
                             s.has_cpu, s.has_gpu});
     out.latency_ms = latency_.percentiles();
-    out.latency_count = latency_.n;
+    out.latency_count = latency_.n.load(std::memory_order_acquire);
     const size_t n = std::min<uint64_t>(gpu_count_, kWindow);
     if (n >= 2) {
       const int64_t newest = gpu_times_[(gpu_count_ - 1) % kWindow];

@@ -30,13 +30,15 @@ const char* to_string(ConnectState s) {
 
 Pioneer::Pioneer(std::unique_ptr<ByteStream> stream, PioneerOptions options)
     : stream_(std::move(stream)), options_(std::move(options)) {
-  sip_.sonars.reserve(32);
+  // A SIP's reading count is one byte: with room for 255 the motor thread never allocates here.
+  sip_.sonars.reserve(255);
   params_ = arcos::params_for_subclass(options_.fallback_subclass).value_or(*arcos::params_for_subclass("p3dx-sh"));
 }
 
-const Pioneer::Counters& Pioneer::counters() const {
-  counters_.reader = reader_.counters();
-  return counters_;
+Pioneer::Counters Pioneer::counters() const {
+  Counters c = counters_;
+  c.reader = reader_.counters();
+  return c;
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -62,6 +64,11 @@ void Pioneer::start_connect(int64_t now_ns) {
   odometry_.reset();
   state_ = RobotState{};
   if (stream_->is_serial() && !options_.bauds.empty()) stream_->set_baud(options_.bauds[0]);
+  // A robot still open from a session that died (SIGKILL, a crash) may have halted on its watchdog and
+  // resumes its old setpoint on any traffic: the first bytes it gets from us are a stop. A closed robot
+  // ignores them (its wait state answers only sync packets).
+  send(arcos::command_int(Cmd::Vel, 0), now_ns);
+  send(arcos::command_int(Cmd::RVel, 0), now_ns);
   restart_sync(now_ns);
 }
 
@@ -193,12 +200,22 @@ void Pioneer::ingest(std::span<const uint8_t> bytes, int64_t now_ns) {
 
 void Pioneer::handle(const Packet& p, int64_t now_ns) {
   const uint8_t type = p.type();
+  if ((type == arcos::kResetPacket || type == arcos::kMaintenancePacket) &&
+      (connect_state_ == ConnectState::Opening || connect_state_ == ConnectState::Connected)) {
+    // ARIA drops the connection on these too: the controller restarted and forgot the session.
+    if (link_error_.empty())
+      link_error_ = fmt::format("the robot's microcontroller reset (packet 0x{:02X}{})", type,
+                                type == arcos::kMaintenancePacket ? ", maintenance mode" : "");
+    return;
+  }
   switch (connect_state_) {
     case ConnectState::Syncing:
       if (is_sip(type)) {
         // Still open from an earlier session: close it, let the SIPs stop, then sync afresh.
         ++counters_.still_open_recoveries;
-        spdlog::info("robot on {} is still open from an earlier session: CLOSE, drain, resync", stream_->name());
+        spdlog::info("robot on {} is still open from an earlier session: stop, CLOSE, drain, resync", stream_->name());
+        send(arcos::command_int(Cmd::Vel, 0), now_ns);
+        send(arcos::command_int(Cmd::RVel, 0), now_ns);
         send(arcos::command(Cmd::Close), now_ns);
         connect_state_ = ConnectState::Draining;
         deadline_ns_ = now_ns + int64_t{options_.drain_ms} * kMs;
@@ -253,6 +270,7 @@ void Pioneer::handle_sip(const Packet& p, int64_t now_ns) {
   s.odometry = Pose2{odometry_.x(), odometry_.y(), odometry_.theta()};
   const double l = sip_.left_vel * params_.vel_conv, r = sip_.right_vel * params_.vel_conv;  // mm/s
   s.v_mps = 0.5 * (l + r) * 1e-3;
+  s.left_mps = l * 1e-3, s.right_mps = r * 1e-3;
   s.w_radps = sip_.rot_vel ? deg2rad(*sip_.rot_vel * 0.1) : 0.5 * (r - l) * params_.diff_conv;
   s.battery_v = (sip_.battery_x10 ? *sip_.battery_x10 : sip_.battery) * 0.1;
   s.moving = sip_.moving;
@@ -270,12 +288,13 @@ void Pioneer::handle_sip(const Packet& p, int64_t now_ns) {
 // Output
 
 void Pioneer::link_failed(const IoResult& r, const char* doing) {
+  io_failed_ = true;
   if (!link_error_.empty()) return;
   link_error_ = fmt::format("serial link {} while {}", describe(r), doing);
 }
 
 bool Pioneer::send(const Packet& p, int64_t now_ns) {
-  if (!link_ok()) return false;
+  if (io_failed_) return false;
   const IoResult r = stream_->write(p.bytes(), options_.write_timeout_ms);
   counters_.bytes_sent += r.bytes;
   if (r.ok()) {
@@ -284,6 +303,7 @@ bool Pioneer::send(const Packet& p, int64_t now_ns) {
     return true;
   }
   ++counters_.write_failures;
+  write_fault_ = true;
   if (r.status == IoStatus::Closed || r.status == IoStatus::Error) link_failed(r, "writing");
   return false;
 }

@@ -14,7 +14,7 @@ add_dependencies(test_kinect kinect_probe)
 
 # mrnavd end to end (the binary, spawned) and the daemon core in process.
 mrnav_add_test(test_mrnavd SOURCES test_mrnavd.cpp LIBS mrnav_daemon mrnav_fake_pioneer LABELS daemon SERIAL)
-add_dependencies(test_mrnavd mrnavd)
+add_dependencies(test_mrnavd mrnavd mrnavd-stop-robot)
 
 # The shipped systemd unit passes `systemd-analyze verify` (with ExecStart pointing at this build's
 # mrnavd, since the unit's /usr/local/bin/mrnavd exists only once installed).
@@ -22,7 +22,7 @@ find_program(SYSTEMD_ANALYZE systemd-analyze)
 if(SYSTEMD_ANALYZE)
   set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/config/mrnavd.service)
   file(READ ${PROJECT_SOURCE_DIR}/config/mrnavd.service unit)
-  string(REPLACE "/usr/local/bin/mrnavd" "${CMAKE_BINARY_DIR}/bin/mrnavd" unit "${unit}")
+  string(REPLACE "/usr/local/bin/mrnavd" "${CMAKE_BINARY_DIR}/bin/mrnavd" unit "${unit}")  # and mrnavd-stop-robot
   file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/verify/mrnavd.service "${unit}")
   add_test(NAME mrnavd.service.verify COMMAND ${SYSTEMD_ANALYZE} verify ${CMAKE_CURRENT_BINARY_DIR}/verify/mrnavd.service)
   set_tests_properties(mrnavd.service.verify PROPERTIES LABELS daemon FAIL_REGULAR_EXPRESSION "mrnavd|rror|arning")
@@ -30,3 +30,5 @@ endif()
 
 # The motor thread's sonar guard against the simulated Pioneer (driver, motor loop, ARCOS server).
 mrnav_add_test(test_sonar_guard SOURCES test_sonar_guard.cpp LIBS mrnav_daemon mrnav_sim LABELS daemon sim)
+# A session killed while driving, then a new one: zero motion from its first packet (simulated Pioneer).
+mrnav_add_test(test_restart SOURCES test_restart.cpp LIBS mrnav_robot mrnav_sim LABELS daemon robot sim)

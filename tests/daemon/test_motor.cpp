@@ -1,5 +1,10 @@
 // The motor loop, stepped on simulated time against a scripted robot (deterministic), and the motor
 // thread on a real clock against the fake ARCOS server over a pty (the 250 ms stop requirement).
+#include <fcntl.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cmath>
 #include <thread>
 
@@ -19,8 +24,51 @@ namespace {
 
 constexpr int64_t kMs = 1'000'000;
 
+// The driver's end of the link with faults on demand: the next write goes out half and times out, every
+// write times out (EAGAIN for ever), or every write fails with EIO. A timed-out write costs the driver's
+// write timeout on the simulated clock, as it would on a real one.
+class FaultyStream final : public robot::ByteStream {
+ public:
+  enum class Mode { None, HalfOnce, AgainForever, Eio };
+  explicit FaultyStream(std::unique_ptr<robot::ByteStream> inner) : inner_(std::move(inner)) {}
+  Mode mode = Mode::None;
+  int64_t* clock = nullptr;  // the simulated clock a timed-out write advances
+  robot::IoResult read(std::span<uint8_t> out, int timeout_ms) override { return inner_->read(out, timeout_ms); }
+  robot::IoResult write(std::span<const uint8_t> bytes, int timeout_ms) override {
+    switch (mode) {
+      case Mode::None: return inner_->write(bytes, timeout_ms);
+      case Mode::HalfOnce: {
+        mode = Mode::None;
+        const auto r = inner_->write(bytes.first(bytes.size() / 2), timeout_ms);
+        *clock += int64_t{timeout_ms} * kMs;
+        return {robot::IoStatus::Timeout, r.bytes, 0};
+      }
+      case Mode::AgainForever: *clock += int64_t{timeout_ms} * kMs; return {robot::IoStatus::Timeout, 0, 0};
+      case Mode::Eio: return {robot::IoStatus::Error, 0, EIO};
+    }
+    return {};
+  }
+  bool wait_readable(int timeout_ms) override { return inner_->wait_readable(timeout_ms); }
+  int poll_fd() const override { return inner_->poll_fd(); }
+  bool set_baud(int) override { return false; }
+  bool is_serial() const override { return false; }
+  void flush_input() override { inner_->flush_input(); }
+  const std::string& name() const override { return inner_->name(); }
+
+ private:
+  std::unique_ptr<robot::ByteStream> inner_;
+};
+
+test::ScriptedConnection faulty_connection(FaultyStream*& faulty) {
+  auto pair = robot::make_stream_pair();
+  auto wrapped = std::make_unique<FaultyStream>(std::move(pair.a));
+  faulty = wrapped.get();
+  return test::connect_scripted(std::move(wrapped), std::move(pair.b));
+}
+
 struct Rig {
-  test::ScriptedConnection c = test::connect_scripted();
+  FaultyStream* faulty = nullptr;
+  test::ScriptedConnection c;
   Latest<MotorCommand> commands;
   Latest<robot::RobotState> odometry;
   MotorOptions options;
@@ -30,8 +78,21 @@ struct Rig {
   uint8_t stall_lo = 0, stall_hi = 0;
   std::vector<robot::arcos::SonarReading> sonars;  // carried by every SIP
 
-  explicit Rig(MotorOptions o = {}) : options(o) {
+  // The robot's wheels follow VEL and RVEL (mm/s, deg/s) unless it ignores VEL 0.
+  int wheel_v = 0, wheel_w = 0;
+  bool ignores_stop = false;
+
+  explicit Rig(MotorOptions o = {}, bool with_faults = false)
+      : c(with_faults ? faulty_connection(faulty) : test::connect_scripted()), options(o) {
+    if (faulty) faulty->clock = &c.now;
     loop = std::make_unique<MotorLoop>(*c.pioneer, commands, odometry, options);
+  }
+  void take_commands() {
+    for (const auto& cmd : c.robot.commands()) {
+      sent.emplace_back(now(), cmd);
+      if (cmd.number == 11 && !(ignores_stop && cmd.value == 0)) wheel_v = cmd.value;
+      if (cmd.number == 21 && !(ignores_stop && cmd.value == 0)) wheel_w = cmd.value;
+    }
   }
   int64_t& now() { return c.now; }
   // Runs the loop as the motor thread would: at each returned deadline (at most 100 ms apart), or every
@@ -45,11 +106,32 @@ struct Rig {
       }
       const auto s = loop->step(now());
       ASSERT_TRUE(s.link_ok) << loop->link_failure();
-      for (const auto& cmd : c.robot.commands()) sent.emplace_back(now(), cmd);
+      take_commands();
       now() = std::min({std::max(s.next_ns, now() + 1), now() + tick, until});
     }
     loop->step(now());
-    for (const auto& cmd : c.robot.commands()) sent.emplace_back(now(), cmd);
+    take_commands();
+  }
+  // Steps like run_until, and returns when the loop reports the link lost (its time) or at `until` (-1).
+  int64_t run_until_lost(int64_t until, int64_t tick = 100 * kMs) {
+    while (now() < until) {
+      if (now() - last_sip >= 100 * kMs) {
+        sip();
+        last_sip = now();
+      }
+      const auto s = loop->step(now());
+      take_commands();
+      if (!s.link_ok) return now();
+      now() = std::min({std::max(s.next_ns, now() + 1), now() + tick, until});
+    }
+    return -1;
+  }
+  // Every VEL sent in [from, to) with this value.
+  std::vector<int64_t> vels(int value, int64_t from, int64_t to) const {
+    std::vector<int64_t> out;
+    for (const auto& [t, cmd] : sent)
+      if (t >= from && t < to && cmd.number == 11 && cmd.value == value) out.push_back(t);
+    return out;
   }
   void post(double v, double w, uint64_t frame = 1) {
     MotorCommand m;
@@ -60,6 +142,9 @@ struct Rig {
   }
   void sip() {
     auto s = test::sample_sip();
+    const double half = deg2rad(wheel_w) / 0.0056;  // (R - L) / 2 * DiffConvFactor = w (p3dx-sh)
+    s.left_vel = static_cast<int16_t>(std::lround(wheel_v - half));
+    s.right_vel = static_cast<int16_t>(std::lround(wheel_v + half));
     s.stall_bumpers_lo = stall_lo, s.stall_bumpers_hi = stall_hi;
     s.sonars = sonars;
     c.robot.send(robot::arcos::build_sip(s));
@@ -329,6 +414,146 @@ TEST(MotorLoop, ShutdownStopsThenStopAndClose) {
   EXPECT_EQ(seen, (std::vector<std::pair<int, int>>{{11, 0}, {21, 0}, {29, 0}, {2, 0}}));
 }
 
+// A VEL 0 lost on the wire (the robot ignores it and keeps reporting 300 mm/s): the stop goes out again
+// with the next SIP (within 200 ms) and with every SIP after it, until the wheels report zero; then only
+// the usual refresh. SIPs come every 100 ms.
+TEST(MotorLoop, StopIsSentAgainEverySipUntilTheWheelsReportZero) {
+  Rig rig;
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 100 * kMs, 10 * kMs);
+  ASSERT_EQ(rig.wheel_v, 300);
+  rig.ignores_stop = true;
+  rig.post(0.0, 0.0, 2);
+  const int64_t t0 = rig.now();
+  rig.run_until(t0 + 550 * kMs, 10 * kMs);
+  const auto stops = rig.vels(0, t0, t0 + 550 * kMs);
+  ASSERT_GE(stops.size(), 2u);
+  EXPECT_LE(stops[0] - t0, kMs) << "the first stop at once";
+  EXPECT_LE(stops[1] - stops[0], 200 * kMs) << "another stop within 200 ms";
+  EXPECT_GE(stops.size(), 6u) << "one per SIP (5 SIPs after the first stop)";
+  for (size_t i = 1; i < stops.size(); ++i) EXPECT_LE(stops[i] - stops[i - 1], 110 * kMs) << "stop " << i;
+  EXPECT_GE(rig.loop->stop_resends(), 5u);
+  // The robot takes the next one: the wheels report zero, and the re-sending ends.
+  rig.ignores_stop = false;
+  rig.run_until(rig.now() + 150 * kMs, 10 * kMs);
+  ASSERT_EQ(rig.wheel_v, 0);
+  const uint64_t resends = rig.loop->stop_resends();
+  const int64_t t1 = rig.now();
+  rig.run_until(t1 + 900 * kMs, 10 * kMs);
+  EXPECT_EQ(rig.loop->stop_resends(), resends);
+  EXPECT_LE(rig.vels(0, t1, t1 + 900 * kMs).size(), 1u) << "at most the refresh (every 1 s)";
+}
+
+// A robot that never follows the stop is a fault: from 300 mm/s at the assumed 0.3 m/s^2 it should stop
+// within 1 s, plus 1 s of slack; then E_STOP and the link is declared lost (the daemon exits 1).
+TEST(MotorLoop, StopNotFollowedByTheWheelsIsAFault) {
+  Rig rig;
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 100 * kMs, 10 * kMs);
+  rig.ignores_stop = true;
+  rig.post(0.0, 0.0, 2);
+  const int64_t t0 = rig.now();
+  const int64_t lost = rig.run_until_lost(t0 + 5000 * kMs, 10 * kMs);
+  ASSERT_GE(lost, 0) << "the unfollowed stop was never a fault";
+  EXPECT_GE(lost - t0, 2000 * kMs);
+  EXPECT_LE(lost - t0, 2110 * kMs);
+  EXPECT_NE(rig.loop->link_failure().find("did not follow the stop"), std::string::npos) << rig.loop->link_failure();
+  EXPECT_GE(rig.first(55, 0, t0), 0) << "E_STOP sent";
+  ASSERT_TRUE(rig.loop->shutdown(rig.now()));
+  std::vector<int> numbers;
+  for (const auto& x : rig.c.robot.commands()) numbers.push_back(x.number);
+  EXPECT_EQ(numbers, (std::vector<int>{11, 21, 29, 2}));
+}
+
+// Write faults. Half a packet, then a timeout: the robot holds a partial VEL 0 that swallows nothing
+// (its reader resyncs), and a whole stop reaches it within 100 ms (the 50 ms timeout, a 10 ms retry).
+TEST(MotorLoop, HalfWrittenStopIsFollowedByAWholeOneWithin100ms) {
+  Rig rig({}, true);
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 100 * kMs, 10 * kMs);
+  ASSERT_EQ(rig.wheel_v, 300);
+  rig.faulty->mode = FaultyStream::Mode::HalfOnce;
+  rig.post(0.0, 0.0, 2);
+  const int64_t t0 = rig.now();
+  rig.run_until(t0 + 200 * kMs, 10 * kMs);
+  const int64_t stop = rig.first_vel(0, t0);
+  ASSERT_GE(stop, 0) << "no whole VEL 0 reached the robot";
+  EXPECT_LE(stop - t0, 100 * kMs) << "VEL 0 after " << ns_to_ms(stop - t0) << " ms";
+  EXPECT_GE(rig.first(21, 0, t0), 0);
+  EXPECT_EQ(rig.wheel_v, 0);
+  // And driving resumes once a stop went out.
+  rig.post(0.2, 0.0, 3);
+  rig.run_until(rig.now() + 50 * kMs, 10 * kMs);
+  EXPECT_EQ(rig.wheel_v, 200);
+}
+
+// A half-written drive command is a stop too (the robot may have got neither the old nor the new).
+TEST(MotorLoop, HalfWrittenDriveCommandStopsTheRobot) {
+  Rig rig({}, true);
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 100 * kMs, 10 * kMs);
+  rig.faulty->mode = FaultyStream::Mode::HalfOnce;
+  const int64_t t0 = rig.now();
+  for (int i = 0; i < 5; ++i) {  // commands keep coming every 20 ms
+    rig.post(0.25, 0.0, uint64_t(3 + i));
+    rig.run_until(rig.now() + 20 * kMs, 10 * kMs);
+  }
+  const int64_t stop = rig.first_vel(0, t0);
+  ASSERT_GE(stop, 0);
+  EXPECT_LE(stop - t0, 100 * kMs);
+  EXPECT_EQ(rig.wheel_v, 250) << "commands resume after the stop";
+}
+
+// EAGAIN for ever while the SIPs keep coming: nothing goes out, so the link is declared lost within
+// link_timeout (2 s) of the last whole packet.
+TEST(MotorLoop, WritesThatNeverGoOutAreALostLink) {
+  Rig rig({}, true);
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 100 * kMs, 10 * kMs);
+  const int64_t last_ok = rig.c.pioneer->last_tx_ns();
+  rig.faulty->mode = FaultyStream::Mode::AgainForever;
+  for (int i = 0; i < 40 && !rig.c.pioneer->counters().write_failures; ++i) {
+    rig.post(0.0, 0.0, uint64_t(2 + i));
+    rig.run_until_lost(rig.now() + 20 * kMs, 10 * kMs);
+  }
+  const int64_t lost = rig.run_until_lost(rig.now() + 5000 * kMs, 10 * kMs);
+  ASSERT_GE(lost, 0) << "writes failing for ever never ended the link";
+  EXPECT_LE(lost - last_ok, 2000 * kMs + 120 * kMs) << ns_to_ms(lost - last_ok) << " ms";
+  EXPECT_NE(rig.loop->link_failure().find("no command has gone out"), std::string::npos) << rig.loop->link_failure();
+}
+
+// EIO on a write: the link is lost at once.
+TEST(MotorLoop, EioOnAWriteIsALostLinkAtOnce) {
+  Rig rig({}, true);
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 100 * kMs, 10 * kMs);
+  rig.faulty->mode = FaultyStream::Mode::Eio;
+  rig.post(0.0, 0.0, 2);
+  const int64_t t0 = rig.now();
+  EXPECT_EQ(rig.run_until_lost(t0 + 1000 * kMs, 10 * kMs), t0);
+  EXPECT_NE(rig.loop->link_failure().find("writing"), std::string::npos) << rig.loop->link_failure();
+  EXPECT_FALSE(rig.loop->shutdown(rig.now()));
+}
+
+// The microcontroller resets (a 0xFF packet; 0xFE into maintenance mode): the link ends in the same
+// step, naming the reset, and the stop sequence still goes out.
+TEST(MotorLoop, ResetPacketEndsTheLinkAtOnce) {
+  for (const uint8_t type : {robot::arcos::kResetPacket, robot::arcos::kMaintenancePacket}) {
+    Rig rig;
+    rig.post(0.3, 0.0);
+    rig.run_until(rig.now() + 100 * kMs, 10 * kMs);
+    const uint8_t body[] = {type};
+    rig.c.robot.send(robot::arcos::Packet::from_body(body));
+    const auto s = rig.loop->step(rig.now() + kMs);
+    EXPECT_FALSE(s.link_ok);
+    EXPECT_NE(rig.loop->link_failure().find("microcontroller reset"), std::string::npos) << rig.loop->link_failure();
+    ASSERT_TRUE(rig.loop->shutdown(rig.now() + kMs));
+    std::vector<std::pair<int, int>> seen;
+    for (const auto& x : rig.c.robot.commands()) seen.emplace_back(x.number, x.value);
+    EXPECT_EQ(seen, (std::vector<std::pair<int, int>>{{11, 0}, {21, 0}, {29, 0}, {2, 0}}));
+  }
+}
+
 // The same requirement on a real clock: the motor thread against the fake ARCOS server over a pty, a
 // pipeline thread posting 0.3 m/s every 50 ms, stopped mid-run. The robot must receive VEL 0 within
 // 250 ms of the last command.
@@ -364,6 +589,72 @@ TEST(MotorThread, PipelineStoppedMidRunStopsTheRobotWithin250ms) {
   std::this_thread::sleep_for(std::chrono::milliseconds(50));
   EXPECT_EQ(fake.closes(), 1);
   EXPECT_TRUE(fake.parse_errors().empty());
+}
+
+// Nothing on the motor thread waits for another thread: with stderr a full pipe that nobody reads (every
+// direct log line would block for ever) and a thread hammering the statistics (holding Profile's mutex
+// while it sorts), the stale-command stop still reaches the robot within 250 ms.
+TEST(MotorThread, BlockedStderrAndBusyStatisticsDoNotDelayTheStop) {
+  test::FakePioneer fake(robot::open_pty(), {});
+  robot::Pioneer pioneer(robot::open_serial(fake.slave_path(), 9600), robot::PioneerOptions{});
+  MonotonicClock clock;
+  ASSERT_FALSE(pioneer.connect(clock));  // (it logs: before stderr is blocked)
+
+  ::signal(SIGPIPE, SIG_IGN);
+  int pipe_fds[2];
+  ASSERT_EQ(::pipe2(pipe_fds, O_CLOEXEC), 0);
+  ::fcntl(pipe_fds[1], F_SETFL, O_NONBLOCK);
+  const std::vector<char> chunk(4096, 'x');
+  while (::write(pipe_fds[1], chunk.data(), chunk.size()) > 0) {
+  }
+  ::fcntl(pipe_fds[1], F_SETFL, 0);  // full, and a write now blocks
+  const int saved_stderr = ::dup(2);
+  ::dup2(pipe_fds[1], 2);
+
+  Profile profile;
+  std::atomic<bool> done{false};
+  std::thread hammer([&] {
+    while (!done.load()) {
+      for (int i = 0; i < 2000; ++i) profile.record("hammer", double(i % 97));
+      profile.snapshot();
+    }
+  });
+  Latest<MotorCommand> commands;
+  Latest<robot::RobotState> odometry;
+  Waker waker;
+  LogQueue log_queue;  // nobody drains it here: it fills and drops, the motor thread never waits
+  MotorLoop loop(pioneer, commands, odometry, MotorOptions{}, &profile);
+  loop.set_log_queue(&log_queue);
+  MotorThread thread(loop, pioneer, clock, waker, 0);
+  thread.start(nullptr);
+  int64_t last = 0;
+  for (int i = 0; i < 20; ++i) {
+    MotorCommand m;
+    m.v_mps = 0.3;
+    m.issued_ns = last = clock.now_ns();
+    m.source = {uint64_t(i + 1), last - 30 * kMs};
+    commands.write(m);
+    waker.notify();
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  const auto drove = fake.first(11, 300, 0);
+  const auto stop = fake.first(11, 0, last);
+  thread.stop();
+  thread.join();
+  done = true;
+  hammer.join();
+  // stderr back; closing the pipe lets any writer that did block return (EPIPE).
+  ::dup2(saved_stderr, 2);
+  ::close(saved_stderr);
+  ::close(pipe_fds[0]);
+  ::close(pipe_fds[1]);
+  ASSERT_TRUE(drove) << "the robot never drove";
+  ASSERT_TRUE(stop) << "the robot never received VEL 0";
+  EXPECT_LE(*stop - last, 250 * kMs) << "VEL 0 arrived " << ns_to_ms(*stop - last) << " ms after the last command";
+  EXPECT_GT(log_queue.queued(), 0u) << "the motor thread's lines wait in the queue";
+  EXPECT_TRUE(thread.clean_shutdown());
+  EXPECT_GT(profile.snapshot().latency_count, 0u);
 }
 
 }  // namespace

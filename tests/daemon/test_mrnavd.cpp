@@ -36,6 +36,7 @@ namespace {
 
 constexpr int64_t kMs = 1'000'000;
 const std::string kMrnavd = std::string(MRNAV_BINARY_DIR) + "/bin/mrnavd";
+const std::string kStopHelper = std::string(MRNAV_BINARY_DIR) + "/bin/mrnavd-stop-robot";
 const std::string kShippedConfig = std::string(MRNAV_SOURCE_DIR) + "/config/mrnavd.toml";
 
 using test::slurp;
@@ -118,7 +119,9 @@ void expect_valid_arcos(const test::FakePioneer& robot) {
 TEST(Mrnavd, RunsAsShippedAndStopsTheRobotOnSigterm) {
   const fs::path scratch = test::scratch_dir();
   test::FakePioneer robot(robot::open_pty(), {});
-  Child d({kMrnavd, "--config", kShippedConfig, "--serial", robot.slave_path(), "--source", "dir:" + image_dir(scratch).string()},
+  // With a state directory, as systemd gives it (without one mrnavd warns that it keeps no motors marker).
+  Child d({kMrnavd, "--config", kShippedConfig, "--serial", robot.slave_path(), "--source", "dir:" + image_dir(scratch).string(),
+           "--state-dir", (scratch / "state").string()},
           scratch / "mrnavd.log");
   ASSERT_GT(d.pid, 0);
   ASSERT_TRUE(d.wait_for_log("mrnavd running", 60000)) << d.output();
@@ -191,6 +194,91 @@ TEST(Mrnavd, ClosedPtyStopsTheDaemonAndSaysWhy) {
   EXPECT_EQ(status, 1) << log;
   EXPECT_NE(log.find("robot link lost: serial link closed by the other end"), std::string::npos) << log;
   EXPECT_NE(log.find("mrnavd stopped (robot link lost"), std::string::npos) << log;
+}
+
+// The microcontroller resets (a 0xFF packet): mrnavd stops the robot at once (the stop sequence after
+// the reset), exits 1 naming the reset, and leaves the motors marker; the next start keeps the motors
+// disabled (no ENABLE 1) until SIGUSR2 confirms them, and its clean stop removes the marker.
+// `mrnavd --confirm-motors` removes a marker without starting.
+TEST(Mrnavd, ResetEndsTheRunAndTheNextStartWaitsForTheOperator) {
+  const fs::path scratch = test::scratch_dir();
+  const fs::path state = scratch / "state";
+  const fs::path marker = daemon::motors_marker(state);
+  test::FakePioneer robot(robot::open_pty(), {});
+  const std::vector<std::string> args{kMrnavd, "--config", kShippedConfig, "--serial", robot.slave_path(), "--source",
+                                      "dir:" + image_dir(scratch).string(), "--state-dir", state.string()};
+  {
+    Child d(args, scratch / "first.log");
+    ASSERT_TRUE(d.wait_for_log("mrnavd running", 60000)) << d.output();
+    EXPECT_TRUE(fs::exists(marker));
+    EXPECT_TRUE(robot.first(4, 1).has_value()) << "ENABLE 1 on a clean first start";
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    const int64_t reset = monotonic_ns();
+    robot.reset();
+    EXPECT_EQ(d.wait_exit(10000), 1) << d.output();
+    const std::string log = d.output();
+    EXPECT_NE(log.find("robot link lost: the robot's microcontroller reset (packet 0xFF)"), std::string::npos) << log;
+    const auto stop = robot.first(11, 0, reset), stop_cmd = robot.first(29, std::nullopt, reset);
+    ASSERT_TRUE(stop && stop_cmd) << "no stop sequence after the reset";
+    EXPECT_LE(*stop_cmd - reset, 150 * kMs) << "STOP " << ns_to_ms(*stop_cmd - reset) << " ms after the reset";
+    EXPECT_TRUE(fs::exists(marker)) << "an unclean exit leaves the marker";
+  }
+  {
+    const int64_t start = monotonic_ns();
+    Child d(args, scratch / "second.log");
+    ASSERT_TRUE(d.wait_for_log("mrnavd running", 60000)) << d.output();
+    EXPECT_NE(d.output().find("the last run did not end cleanly"), std::string::npos) << d.output();
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    EXPECT_FALSE(robot.first(4, 1, start).has_value()) << "ENABLE 1 after an unclean exit, unconfirmed";
+    const int64_t confirm = monotonic_ns();
+    ::kill(d.pid, SIGUSR2);
+    ASSERT_TRUE(d.wait_for_log("motors confirmed by the operator", 5000)) << d.output();
+    for (int i = 0; i < 50 && !robot.first(4, 1, confirm); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    EXPECT_TRUE(robot.first(4, 1, confirm).has_value()) << "ENABLE 1 once confirmed";
+    ::kill(d.pid, SIGTERM);
+    EXPECT_EQ(d.wait_exit(10000), 0) << d.output();
+    EXPECT_FALSE(fs::exists(marker)) << "a clean stop removes the marker";
+  }
+  std::ofstream(marker) << "left by a crash\n";
+  Child confirm({kMrnavd, "--config", kShippedConfig, "--state-dir", state.string(), "--confirm-motors"},
+                scratch / "confirm.log");
+  EXPECT_EQ(confirm.wait_exit(10000), 0) << confirm.output();
+  EXPECT_FALSE(fs::exists(marker));
+  EXPECT_NE(confirm.output().find("motors confirmed"), std::string::npos) << confirm.output();
+}
+
+// systemd's ExecStopPost= helper: after an unclean end (SERVICE_RESULT other than success) it opens the
+// port and stops a robot that a killed mrnavd left driving, within 500 ms; after a clean one it sends
+// nothing.
+TEST(Mrnavd, StopRobotHelperStopsARobotLeftDriving) {
+  const fs::path scratch = test::scratch_dir();
+  test::FakePioneer robot(robot::open_pty(), {});
+  {
+    // A session that drives at 0.3 m/s and dies without a stop.
+    robot::Pioneer killed(robot::open_serial(robot.slave_path(), 9600), robot::PioneerOptions{});
+    MonotonicClock clock;
+    ASSERT_FALSE(killed.connect(clock));
+    ASSERT_TRUE(killed.send_velocity(0.3, 0.0, clock.now_ns()));
+    for (int i = 0; i < 50 && robot.v_mm_s() != 300; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(robot.v_mm_s(), 300);
+  const size_t before = robot.received().size();
+  ::setenv("SERVICE_RESULT", "success", 1);
+  Child clean({kStopHelper, "--config", kShippedConfig, "--serial", robot.slave_path()}, scratch / "clean.log");
+  EXPECT_EQ(clean.wait_exit(10000), 0) << clean.output();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(robot.received().size(), before) << "nothing sent after a clean stop";
+  ::setenv("SERVICE_RESULT", "signal", 1);
+  const int64_t t0 = monotonic_ns();
+  Child helper({kStopHelper, "--config", kShippedConfig, "--serial", robot.slave_path()}, scratch / "stop.log");
+  EXPECT_EQ(helper.wait_exit(10000), 0) << helper.output();
+  ::unsetenv("SERVICE_RESULT");
+  const auto stop = robot.first(11, 0, t0);
+  ASSERT_TRUE(stop) << helper.output();
+  EXPECT_LE(*stop - t0, 500 * kMs) << "VEL 0 " << ns_to_ms(*stop - t0) << " ms after the helper started";
+  EXPECT_TRUE(robot.first(29, std::nullopt, t0).has_value());
+  EXPECT_TRUE(robot.first(2, std::nullopt, t0).has_value()) << "CLOSE";
+  EXPECT_EQ(robot.v_mm_s(), 0.0);
 }
 
 TEST(Mrnavd, ConfigErrorsAreOneLineAndExitTwo) {
@@ -363,6 +451,124 @@ TEST(DaemonInProcess, PipelineStoppedMidRunStopsTheRobotWithin250ms) {
   EXPECT_LE(*stop - last, 250 * kMs) << "VEL 0 " << ns_to_ms(*stop - last) << " ms after the last command";
   EXPECT_EQ(status, 0);
   EXPECT_EQ(robot.closes(), 1);
+  expect_valid_arcos(robot);
+}
+
+// A matcher that throws, and a GPU stage that fails its frames: the robot is stopped within 100 ms,
+// STOP and CLOSE are sent, and run() returns 1.
+class ThrowingMatcher final : public daemon::Matcher {
+ public:
+  explicit ThrowingMatcher(std::atomic<int64_t>& throw_at) : throw_at_(throw_at) {}
+  const char* name() const override { return "throwing (test)"; }
+  daemon::MatchResult match(const daemon::GpuOutput&, const robot::RobotState&) override {
+    if (armed_.load()) {
+      throw_at_.store(monotonic_ns());
+      throw std::runtime_error("matcher exploded (test)");
+    }
+    return {};
+  }
+  static inline std::atomic<bool> armed_{false};
+
+ private:
+  std::atomic<int64_t>& throw_at_;
+};
+
+// Frames until `broken`, then frames with no pixels, which the GPU stage fails (one error per frame).
+class BreakingSource final : public daemon::FrameSource {
+ public:
+  BreakingSource(std::atomic<bool>& broken, std::atomic<int64_t>& broke_at) : broken_(broken), broke_at_(broke_at) {}
+  daemon::CaptureResult capture(daemon::Frame& f, int timeout_ms) override {
+    std::this_thread::sleep_for(std::chrono::milliseconds(std::min(timeout_ms, 20)));
+    if (broken_.load()) {
+      int64_t zero = 0;
+      broke_at_.compare_exchange_strong(zero, monotonic_ns());
+      f.shape(0, 0, vision::PixelFormat::Grey, 0);
+    } else {
+      f.shape(64, 48, vision::PixelFormat::Grey, 64);
+    }
+    f.stamp.t_ns = monotonic_ns();
+    return {daemon::CaptureStatus::Frame, {}};
+  }
+  std::string describe() const override { return "breaking test source"; }
+
+ private:
+  std::atomic<bool>& broken_;
+  std::atomic<int64_t>& broke_at_;
+};
+
+struct FaultRun {
+  int status = -1;
+  std::optional<int64_t> stop;
+  bool stop_and_close = false;
+};
+
+// Drives at 0.2 m/s, then `fault()` at time returned by `when()`; waits for run() to end.
+template <typename Fault>
+FaultRun drive_then_fault(test::FakePioneer& robot, Fault fault, std::atomic<int64_t>& when) {
+  static std::atomic<int64_t> last_command{0};
+  daemon::register_pathway("depth-grid", [&when](const daemon::DaemonConfig&, const std::string&) {
+    daemon::Pathway p;
+    p.matcher = std::make_unique<ThrowingMatcher>(when);
+    p.controller = std::make_unique<Forward>(last_command);
+    return p;
+  });
+  const fs::path goal = test::scratch_dir() / "goal.txt";
+  std::ofstream(goal) << "test goal\n";
+  auto config = daemon::parse_config(
+      "[pipeline]\nwidth = 64\nheight = 48\nlevels = 2\npathway = \"depth-grid\"\n[motor]\nrealtime_priority = 0\n",
+      "fault.toml");
+  daemon::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:breaking"),
+                                   .goal = goal.string()});
+  MonotonicClock clock;
+  FaultRun out;
+  daemon::Daemon d(std::move(config), clock);
+  std::thread runner([&] { out.status = d.run(); });
+  for (int i = 0; i < 300 && robot.v_mm_s() != 200; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_EQ(robot.v_mm_s(), 200) << "the robot never drove";
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  fault();
+  for (int i = 0; i < 1000 && out.status < 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  if (out.status < 0) d.request_stop("test gave up", 0);
+  runner.join();
+  if (when.load() > 0) out.stop = robot.first(11, 0, when.load());
+  out.stop_and_close = robot.first(29, std::nullopt, when.load()) && robot.first(2, std::nullopt, when.load());
+  return out;
+}
+
+TEST(DaemonInProcess, MatcherThatThrowsStopsTheRobotAndExitsOne) {
+  static std::atomic<bool> broken{false};
+  static std::atomic<int64_t> broke_at{0}, threw_at{0};
+  daemon::register_source("sim", [](const daemon::SourceSpec&, const daemon::SourceOptions&, const Clock&) {
+    return std::make_unique<BreakingSource>(broken, broke_at);
+  });
+  test::FakePioneer robot(robot::open_pty(), {});
+  ThrowingMatcher::armed_ = false;
+  const FaultRun r = drive_then_fault(robot, [] { ThrowingMatcher::armed_ = true; }, threw_at);
+  ThrowingMatcher::armed_ = false;
+  ASSERT_GT(threw_at.load(), 0) << "the matcher never threw";
+  ASSERT_TRUE(r.stop) << "no VEL 0 after the throw";
+  EXPECT_LE(*r.stop - threw_at.load(), 100 * kMs) << "VEL 0 " << ns_to_ms(*r.stop - threw_at.load()) << " ms after";
+  EXPECT_TRUE(r.stop_and_close);
+  EXPECT_EQ(r.status, 1);
+  expect_valid_arcos(robot);
+}
+
+TEST(DaemonInProcess, FailingGpuStageStopsTheRobotAndExitsOne) {
+  static std::atomic<bool> broken{false};
+  static std::atomic<int64_t> broke_at{0};
+  daemon::register_source("sim", [](const daemon::SourceSpec&, const daemon::SourceOptions&, const Clock&) {
+    return std::make_unique<BreakingSource>(broken, broke_at);
+  });
+  test::FakePioneer robot(robot::open_pty(), {});
+  broken = false;
+  const FaultRun r = drive_then_fault(robot, [] { broken = true; }, broke_at);
+  broken = false;
+  ASSERT_GT(broke_at.load(), 0);
+  ASSERT_TRUE(r.stop) << "no VEL 0 after the GPU stage failed";
+  // The first failed frame is captured at broke_at and reaches the GPU stage within a frame (20 ms).
+  EXPECT_LE(*r.stop - broke_at.load(), 100 * kMs) << "VEL 0 " << ns_to_ms(*r.stop - broke_at.load()) << " ms after";
+  EXPECT_TRUE(r.stop_and_close);
+  EXPECT_EQ(r.status, 1) << "30 failed frames in a row end the daemon";
   expect_valid_arcos(robot);
 }
 

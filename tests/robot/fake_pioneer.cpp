@@ -41,6 +41,16 @@ void FakePioneer::set_stall(uint8_t lo, uint8_t hi) {
   options_.stall_hi = hi;
 }
 
+void FakePioneer::reset() {
+  std::lock_guard lock(mutex_);
+  const uint8_t body[] = {kResetPacket};
+  send(Packet::from_body(body));
+  open_ = false;
+  expect_sync_ = 0;
+  v_ = w_ = 0;
+  motors_ = false;
+}
+
 void FakePioneer::send(const Packet& p) { stream_->write(p.bytes(), 100); }
 
 void FakePioneer::send_sip(int64_t now) {

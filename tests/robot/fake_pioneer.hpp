@@ -45,6 +45,8 @@ class FakePioneer {
   // Closes the fake's end of the link: the client sees a hangup.
   void close_link();
   void set_stall(uint8_t lo, uint8_t hi);
+  // The microcontroller resets: a 0xFF packet, then the wait state (wheels stopped, motors disabled).
+  void reset();
 
   std::vector<Received> received() const;
   std::vector<uint8_t> raw() const;

@@ -40,12 +40,26 @@ arcos::Sip sample_sip(uint16_t x, uint8_t battery) {
 }
 
 ScriptedConnection connect_scripted(PioneerOptions options, const std::string& subclass) {
-  constexpr int64_t kMs = 1'000'000;
   auto pair = make_stream_pair();
-  ScriptedConnection c{std::make_unique<Pioneer>(std::move(pair.a), options), ScriptedRobot{std::move(pair.b), {}}, 0};
+  return connect_scripted(std::move(pair.a), std::move(pair.b), std::move(options), subclass);
+}
+
+ScriptedConnection connect_scripted(std::unique_ptr<ByteStream> driver_end, std::unique_ptr<ByteStream> robot_end,
+                                    PioneerOptions options, const std::string& subclass) {
+  constexpr int64_t kMs = 1'000'000;
+  ScriptedConnection c{std::make_unique<Pioneer>(std::move(driver_end), options), ScriptedRobot{std::move(robot_end), {}},
+                       0};
   c.pioneer->start_connect(c.now);
   for (uint8_t n = 0; n < 3; ++n) {
     auto cmds = c.robot.commands();
+    if (n == 0) {
+      // A stop first: a robot still open from a killed session resumes its old setpoint on any traffic.
+      EXPECT_EQ(cmds.size(), 3u);
+      EXPECT_TRUE(cmds.size() >= 2 && cmds[0].number == 11 && cmds[0].value == 0 && cmds[1].number == 21 &&
+                  cmds[1].value == 0)
+          << "the first packets are VEL 0 and RVEL 0";
+      if (cmds.size() >= 2) cmds.erase(cmds.begin(), cmds.begin() + 2);
+    }
     EXPECT_EQ(cmds.size(), 1u);
     EXPECT_EQ(cmds.empty() ? 255 : cmds[0].number, n);
     c.robot.send(n < 2 ? arcos::command(n) : arcos::build_sync2({"scripted", "Pioneer", subclass}));

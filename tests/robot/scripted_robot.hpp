@@ -31,6 +31,11 @@ struct ScriptedConnection {
 
 // The whole handshake on simulated time (1 ms per step): the robot echoes each sync packet, names
 // itself "scripted" of `subclass`, and sends its first SIP. The commands of the handshake are consumed.
+// The driver's first packets are a stop (VEL 0, RVEL 0), then SYNC0 (checked here).
 ScriptedConnection connect_scripted(robot::PioneerOptions options = {}, const std::string& subclass = "p3dx-sh");
+// The same over a given pair of ends (a test wraps the driver's end to inject faults).
+ScriptedConnection connect_scripted(std::unique_ptr<robot::ByteStream> driver_end,
+                                    std::unique_ptr<robot::ByteStream> robot_end, robot::PioneerOptions options = {},
+                                    const std::string& subclass = "p3dx-sh");
 
 }  // namespace mrnav::test

@@ -70,7 +70,7 @@ TEST(Pioneer, SilenceRetriesOnSimulatedTimeThenFails) {
   Pioneer p(std::move(pair.a), o);
   ScriptedRobot robot{std::move(pair.b), {}};
   p.start_connect(0);
-  EXPECT_EQ(robot.commands().size(), 1u);
+  EXPECT_EQ(robot.commands().size(), 3u) << "VEL 0, RVEL 0, SYNC0";
   EXPECT_EQ(p.step_connect(999 * kMs), ConnectState::Syncing);
   EXPECT_EQ(robot.commands().size(), 0u) << "nothing resent before the timeout";
   EXPECT_EQ(p.step_connect(1001 * kMs), ConnectState::Syncing);
@@ -94,8 +94,11 @@ TEST(Pioneer, StillOpenFromAnEarlierSessionIsClosedDrainedAndResynced) {
   robot.send(arcos::build_sip(sample_sip()));  // the robot answers SYNC0 with a SIP: it is still open
   p.step_connect(10 * kMs);
   auto cmds = robot.commands();
-  ASSERT_EQ(cmds.size(), 1u);
-  EXPECT_EQ(cmds[0].number, 2) << "CLOSE";
+  ASSERT_EQ(cmds.size(), 3u);
+  EXPECT_EQ(cmds[0].number, 11) << "VEL 0: the robot may be driving on an old setpoint";
+  EXPECT_EQ(cmds[0].value, 0);
+  EXPECT_EQ(cmds[1].number, 21) << "RVEL 0";
+  EXPECT_EQ(cmds[2].number, 2) << "CLOSE";
   EXPECT_EQ(p.connect_state(), ConnectState::Draining);
   robot.send(arcos::build_sip(sample_sip()));  // one more before the CLOSE took effect
   EXPECT_EQ(p.step_connect(200 * kMs), ConnectState::Draining);

@@ -1,6 +1,8 @@
 // mrnavd: the navigation daemon. Config file in, robot moves (see include/mrnav/daemon/daemon.hpp and the
 // README section "mrnavd on a robot").
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <optional>
 #include <string>
 
@@ -22,7 +24,8 @@ int main(int argc, char** argv) {
   std::string config_path = MRNAVD_DEFAULT_CONFIG;
   std::string check_path;
   daemon::Overrides o;
-  std::string serial, source, goal, level, record_goal;
+  std::string serial, source, goal, level, record_goal, state_dir;
+  bool confirm_motors = false;
   int baud = 0;
   app.add_option("--config", config_path, "Configuration file")->capture_default_str();
   app.add_option("--check-config", check_path, "Validate FILE (with the overrides given) and exit: 0 valid, 2 not");
@@ -33,6 +36,11 @@ int main(int argc, char** argv) {
   app.add_option("--record-goal", record_goal,
                  "Record the goal of every pathway at the robot's pose from the source (the robot is not moved) "
                  "into FILE (goal.json and files beside it), and exit");
+  app.add_option("--state-dir", state_dir,
+                 "Directory of the motors marker; overrides robot.state_dir (default $STATE_DIRECTORY)");
+  app.add_flag("--confirm-motors", confirm_motors,
+               "After an unclean exit: remove the motors marker so that the next start enables the motors, and exit "
+               "(SIGUSR2 confirms them in a running mrnavd)");
   app.add_option("--log-level", level, "trace, debug, info, warn, error or off; overrides log.level");
   app.set_version_flag("--version", MRNAV_VERSION_STRING);
   try {
@@ -50,6 +58,7 @@ int main(int argc, char** argv) {
   if (app.count("--source")) o.source = source;
   if (app.count("--goal")) o.goal = goal;
   if (app.count("--log-level")) o.log_level = level;
+  if (app.count("--state-dir")) o.state_dir = state_dir;
 
   try {
     log::init(o.log_level.value_or("info"));
@@ -63,6 +72,19 @@ int main(int argc, char** argv) {
     daemon::apply_overrides(config, o);
     log::set_level(config.log.level);
     MonotonicClock clock;
+    if (confirm_motors) {
+      const auto dir = daemon::state_dir(config);
+      if (dir.empty()) throw InputError("--confirm-motors: no state directory (robot.state_dir, --state-dir or $STATE_DIRECTORY)");
+      const auto marker = daemon::motors_marker(dir);
+      std::error_code ec;
+      if (!std::filesystem::remove(marker, ec)) {
+        if (ec) throw Error(fmt::format("--confirm-motors: cannot remove {}: {}", marker.string(), ec.message()));
+        std::printf("mrnavd: %s: no marker, nothing to confirm\n", marker.string().c_str());
+      } else {
+        std::printf("mrnavd: motors confirmed (%s removed); the next start enables them\n", marker.string().c_str());
+      }
+      return kExitOk;
+    }
     if (!record_goal.empty()) {
       const nav::Goal g = nav::record_goal(config, clock);
       nav::save_goal(record_goal, g);

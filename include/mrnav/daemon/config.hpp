@@ -34,6 +34,9 @@ struct DaemonConfig {
     int sync_attempts = 10;
     std::string drive = "vel-rvel";     // vel-rvel | vel2
     bool enable_motors = true;
+    // Where the "motors armed" marker lives (a run that enabled the motors and has not ended cleanly);
+    // empty: $STATE_DIRECTORY (systemd's StateDirectory=), and without that no marker.
+    std::string state_dir;
     bool sonar = false;
     double sonar_stop_m = 0.0;          // the motor thread's sonar guard (0: off; needs sonar)
     double sonar_margin_m = 0.05;
@@ -195,10 +198,15 @@ struct Overrides {
   std::optional<std::string> source;
   std::optional<std::string> goal;
   std::optional<std::string> log_level;
+  std::optional<std::string> state_dir;
 };
 void apply_overrides(DaemonConfig& config, const Overrides& overrides);
 
 robot::PioneerOptions pioneer_options(const DaemonConfig& config);
 MotorOptions motor_options(const DaemonConfig& config);
+// robot.state_dir, else $STATE_DIRECTORY (its first entry), else empty.
+std::filesystem::path state_dir(const DaemonConfig& config);
+// The marker a run that enabled the motors leaves until it ends cleanly.
+std::filesystem::path motors_marker(const std::filesystem::path& state_dir);
 
 }  // namespace mrnav::daemon

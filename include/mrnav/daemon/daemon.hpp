@@ -6,7 +6,8 @@
 //   GPU thread       GpuStage::process() into a GpuOutput slot -> IndexQueue (oldest dropped)
 //   matcher thread   CpuStage::run() (matcher, controller) -> Latest<MotorCommand>
 //   motor thread     MotorLoop on the serial port; odometry back through Latest<RobotState>
-//   main thread      signals (SIGTERM/SIGINT stop, SIGUSR1 dumps the profile), the systemd watchdog
+//   main thread      signals (SIGTERM/SIGINT stop, SIGUSR1 dumps the profile, SIGUSR2 confirms the
+//                    motors after an unclean exit), the systemd watchdog
 //                    (WATCHDOG=1 only while every thread made progress within watchdog.stall_ms),
 //                    the periodic summary line
 //
@@ -14,9 +15,15 @@
 // threads are asked to finish and joined. Any exception in a thread, a lost robot link, a stalled thread
 // or a persistently failing GPU stops the robot at once and ends the daemon with status 1.
 //
-// Contract: construct and run() on the main thread, with SIGTERM, SIGINT, SIGUSR1 and SIGHUP blocked in
+// Motors: enabled only when robot.enable_motors says so, and not after an unclean exit: a run that enables
+// them writes robot.state_dir/motors-armed and removes it when it ends cleanly (exit 0, STOP and CLOSE
+// sent). Found at start, the marker keeps the motors disabled until the operator confirms (SIGUSR2 to the
+// running mrnavd, or `mrnavd --confirm-motors` and a restart).
+//
+// Contract: construct and run() on the main thread, with SIGTERM, SIGINT, SIGUSR1, SIGUSR2 and SIGHUP blocked in
 // every thread (block_signals() before anything starts a thread). request_stop() from any thread.
 #include <atomic>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -92,9 +99,18 @@ class Daemon {
   Latest<MotorCommand> commands_;
   Latest<robot::RobotState> odometry_;
   Latest<robot::RobotState> gpu_odometry_;  // the same, read by the GPU thread
+  Latest<robot::RobotState> main_state_;    // the same, read by the main thread (summary line)
+  Latest<robot::Pioneer::Counters> robot_counters_;  // the driver's counters, read by the main thread
+  LogQueue motor_log_;                      // the motor thread's log lines, drained by the main thread
   Waker gpu_waker_, matcher_waker_, motor_waker_;
   std::unique_ptr<MotorLoop> motor_loop_;
   std::unique_ptr<MotorThread> motor_thread_;
+
+  // The motors marker (robot.state_dir): armed_ when this run enabled the motors and wrote it (a clean
+  // exit removes it); held_ when an earlier run left it, so the motors stay disabled until SIGUSR2.
+  std::filesystem::path motors_marker_;
+  bool motors_armed_ = false, motors_held_ = false;
+  bool arm_motors();
 
   std::atomic<bool> stop_{false};
   std::mutex stop_mutex_;

@@ -11,7 +11,18 @@
 // The robot is stopped (VEL 0 + RVEL 0, or VEL2 0 0) when: no command has arrived yet; the newest
 // command is older than command_timeout (the pipeline stalled or was stopped); the pipeline reported a
 // fault; a wheel stalled (stop_on_stall); a bumper is pressed (only when has_bumpers: some robots report
-// every bumper bit set); the daemon shuts down (then also STOP and CLOSE).
+// every bumper bit set); a write to the robot timed out or went out in part (until a whole stop has
+// gone out, retried every write_retry_ns); the daemon shuts down (then also STOP and CLOSE).
+//
+// A stop is checked against the wheels: while the SIPs report a wheel turning after a zero setpoint went
+// out, the zero is sent again with every new SIP (a stop lost on the wire costs one SIP period, not a
+// refresh period); wheels still turning stop_slack_ns after the time the robot needs to stop from the
+// speed it had (at stop_decel_mps2) are a fault: E_STOP, and the link is declared lost (the daemon stops
+// the robot, sends STOP and CLOSE and exits 1). No whole packet accepted by the robot for sip_timeout_ns
+// (writes keep timing out) is a lost link too.
+//
+// Logging: through a LogQueue when one is attached (the motor thread's; drained by the main thread), so
+// that a blocked stderr never holds the motor thread; else directly.
 //
 // Contract: one MotorLoop per Pioneer, both used by one thread. report_fault()/clear_fault() may be
 // called from any thread. The command mailbox's writer is the matcher thread; the odometry mailbox's
@@ -24,6 +35,7 @@
 
 #include "mrnav/core/time.hpp"
 #include "mrnav/daemon/handoff.hpp"
+#include "mrnav/daemon/log_queue.hpp"
 #include "mrnav/daemon/stages.hpp"
 #include "mrnav/robot/pioneer.hpp"
 
@@ -36,7 +48,13 @@ struct MotorOptions {
   int64_t pulse_ns = 400'000'000;            // send something at least this often (<= 500 ms)
   int64_t refresh_ns = 1'000'000'000;        // re-send the current setpoint this often
   int64_t min_interval_ns = 20'000'000;      // between setpoint changes (a stop is never delayed)
-  int64_t sip_timeout_ns = 2'000'000'000;    // no packet from the robot for this long: the link is lost
+  int64_t sip_timeout_ns = 2'000'000'000;    // no packet from or to the robot for this long: the link is lost
+  int64_t write_retry_ns = 10'000'000;       // after a failed write, the stop is tried again this soon
+  // How fast the robot is expected to stop (the configured deceleration, or a low guess at the robot's
+  // own default), and the slack on top for SIP delay and rounding before a stop that is not followed is
+  // a fault.
+  double stop_decel_mps2 = 0.3;
+  int64_t stop_slack_ns = 1'000'000'000;
   double max_v_mps = 0.5;
   double max_w_radps = 1.0;
   bool stop_on_stall = true;
@@ -57,7 +75,7 @@ enum class SonarHold : uint8_t { None, Slowed, Blocked, NoEcho };
 // Blocked or NoEcho: no translation that way.
 constexpr bool holds(SonarHold h) { return h == SonarHold::Blocked || h == SonarHold::NoEcho; }
 
-enum class StopReason : uint8_t { None, NoCommand, Stale, PipelineFault, Stall, Bumper, Shutdown };
+enum class StopReason : uint8_t { None, NoCommand, Stale, PipelineFault, Stall, Bumper, WriteFault, Shutdown };
 const char* to_string(StopReason r);
 
 class MotorLoop {
@@ -73,6 +91,15 @@ class MotorLoop {
   // A second odometry mailbox (its own reader: the GPU thread, for the optic-flow pathway's scale),
   // written with the first. Setup only.
   void also_publish_odometry(Latest<robot::RobotState>* second) { odometry2_ = second; }
+  // The robot's state and the driver's counters after each SIP, for one more thread (the daemon's main
+  // thread, for its summary line): the driver itself is the motor thread's alone. Setup only.
+  void publish_for_main(Latest<robot::RobotState>* state, Latest<robot::Pioneer::Counters>* counters) {
+    state3_ = state;
+    counters_ = counters;
+  }
+  // Log lines go through this queue (the motor thread's owner drains it). Setup only.
+  void set_log_queue(LogQueue* queue) { log_ = queue; }
+  LogQueue* log_queue() const { return log_; }
   // Stops the robot, then STOP and CLOSE. Returns false if the link failed on the way.
   bool shutdown(int64_t now_ns);
 
@@ -83,12 +110,16 @@ class MotorLoop {
   static constexpr uint32_t kFaultFatal = 4;     // the daemon is going down
   void report_fault(uint32_t bits = kFaultPipeline) { faults_.fetch_or(bits, std::memory_order_acq_rel); }
   void clear_fault(uint32_t bits = kFaultPipeline) { faults_.fetch_and(~bits, std::memory_order_acq_rel); }
+  // ENABLE 1 at the next step (the operator confirmed the motors after an unclean exit). Any thread.
+  void request_enable_motors() { enable_request_.store(true, std::memory_order_release); }
   StopReason stop_reason() const { return reason_; }
   // Why the link is considered lost (the driver's reason, or silence).
   const std::string& link_failure() const { return link_failure_; }
   double commanded_v() const { return target_v_; }
   double commanded_w() const { return target_w_; }
   uint64_t stops() const { return stops_; }
+  // Zero setpoints sent again because a SIP still reported a wheel turning.
+  uint64_t stop_resends() const { return stop_resends_; }
   // The sonar guard's state at the last step with a translation command, and how often it began to
   // hold (Blocked or NoEcho).
   SonarHold sonar_hold() const { return sonar_hold_; }
@@ -102,9 +133,13 @@ class MotorLoop {
   Latest<MotorCommand>& commands_;
   Latest<robot::RobotState>& odometry_;
   Latest<robot::RobotState>* odometry2_ = nullptr;
+  Latest<robot::RobotState>* state3_ = nullptr;
+  Latest<robot::Pioneer::Counters>* counters_ = nullptr;
+  LogQueue* log_ = nullptr;
   MotorOptions options_;
   Profile* profile_;
   std::atomic<uint32_t> faults_{0};
+  std::atomic<bool> enable_request_{false};
   MotorCommand command_;
   uint64_t command_generation_ = 0;
   uint64_t published_sips_ = 0;
@@ -115,6 +150,11 @@ class MotorLoop {
   uint64_t stops_ = 0;
   SonarHold sonar_hold_ = SonarHold::None;
   uint64_t sonar_holds_ = 0;
+  bool owe_stop_ = false;          // a write failed: a whole stop must go out before anything else
+  int64_t stop_sent_ns_ = -1;      // when the zero setpoint in force first went out (-1: none in force)
+  double stop_speed_mps_ = 0.0;    // the fastest wheel then
+  uint64_t stop_checked_sips_ = 0;  // the SIP the stop was last checked against
+  uint64_t stop_resends_ = 0;
 
   // The translation v (m/s) the guard lets through while turning at w (rad/s).
   double sonar_guard(double v, double w, const robot::RobotState& state, int64_t now_ns);

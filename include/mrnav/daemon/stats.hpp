@@ -5,6 +5,7 @@
 // Contract: record*() is called by the stage threads (each stage by one thread, several stages by
 // different threads), snapshot() by any thread. Each stage keeps its last kWindow samples in a fixed
 // ring: nothing is allocated per frame once a stage has been seen; a short mutex guards the table.
+// record_latency() is the motor thread's and takes no lock: its ring is atomics (one writer).
 #include <array>
 #include <atomic>
 #include <cstdint>
@@ -118,9 +119,20 @@ class Profile {
     uint64_t count = 0;
     bool has_cpu = false, has_gpu = false;
   };
+  // One writer (the motor thread), any readers: each sample is an atomic, the count is published after it.
+  struct AtomicRing {
+    std::array<std::atomic<float>, kWindow> v{};
+    std::atomic<uint64_t> n{0};
+    void push(double x) {
+      const uint64_t i = n.load(std::memory_order_relaxed);
+      v[i % kWindow].store(static_cast<float>(x), std::memory_order_relaxed);
+      n.store(i + 1, std::memory_order_release);
+    }
+    Percentiles percentiles() const;
+  };
   mutable std::mutex mutex_;
   std::vector<Stage> stages_;  // reserved to kMaxStages
-  Ring latency_;
+  AtomicRing latency_;
   std::array<int64_t, kWindow> gpu_times_{};
   uint64_t gpu_count_ = 0;
 };

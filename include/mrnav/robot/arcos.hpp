@@ -59,6 +59,9 @@ inline constexpr uint8_t kArgStr = 0x2B;   // length byte, then the bytes
 // Server packet types.
 inline constexpr uint8_t kSipStopped = 0x32;
 inline constexpr uint8_t kSipMoving = 0x33;
+// Sent by the controller when it restarts (a reset, a brown-out; 0xFE: into maintenance mode).
+inline constexpr uint8_t kResetPacket = 0xFF;
+inline constexpr uint8_t kMaintenancePacket = 0xFE;
 
 // The checksum of a body (bytes from offset 3 up to the checksum): sum of big-endian 16-bit words,
 // masked to 16 bits; an odd last byte is XORed into the low byte.

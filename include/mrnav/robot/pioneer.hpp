@@ -3,11 +3,14 @@
 //
 //   connect:  SYNC0 -> SYNC1 -> SYNC2 (each after the previous echo, sync_timeout_ms per reply), with
 //             recovery: a SIP during sync means the robot is still open from an earlier session (send
-//             CLOSE, drain, resync); an unexpected reply restarts at SYNC0; silence retries (cycling the
+//             CLOSE, drain, resync); before SYNC0 a stop (VEL 0 + RVEL 0), so that a robot still open
+//             from a killed session, which ARCOS resumes on any traffic, stops at our first packet; an unexpected reply restarts at SYNC0; silence retries (cycling the
 //             baud list on a tty) up to sync_attempts. Then OPEN, ENABLE 1, the motion profile, and the
 //             first SIP. Subclass from the SYNC2 strings picks the conversion factors.
 //   running:  poll() reads whatever arrived (never blocks), decodes SIPs (odometry with 15-bit unwrap,
-//             velocities, battery, stall/bumper bits, motor flags), counts and skips everything bad;
+//             velocities, battery, stall/bumper bits, motor flags), counts and skips everything bad; a
+//             reset packet (0xFF, or 0xFE in maintenance mode: the microcontroller restarted) ends the
+//             link at once (writes still go out, so the stop sequence can follow);
 //             velocity commands as VEL + RVEL or VEL2; pulse() keeps the 2 s server watchdog fed.
 //   shutdown: zero velocity, STOP, CLOSE.
 //
@@ -59,6 +62,7 @@ struct RobotState {
   Pose2 odometry;         // metres, radians; odometry frame of the robot (x forward, y left, theta CCW)
   double v_mps = 0.0;     // translational velocity from the wheel speeds
   double w_radps = 0.0;   // rotational velocity (ROTVEL when sent, else (R - L)/2 * DiffConvFactor)
+  double left_mps = 0.0, right_mps = 0.0;  // the wheel speeds as reported
   double battery_v = 0.0;
   bool moving = false;    // SIP type 0x33
   bool motors_enabled = false;
@@ -85,7 +89,7 @@ class Pioneer {
     uint64_t commands_sent = 0;
     uint64_t bytes_sent = 0;
     uint64_t bytes_received = 0;
-    uint64_t write_failures = 0;
+    uint64_t write_failures = 0;    // writes that timed out (whole or in part) or failed
   };
 
   Pioneer(std::unique_ptr<ByteStream> stream, PioneerOptions options);
@@ -114,12 +118,20 @@ class Pioneer {
   // Zero velocity, STOP, CLOSE. Returns false if the link failed on the way.
   bool shutdown(int64_t now_ns);
 
+  // False once the link is gone: an I/O failure, or the robot's reset packet (link_error() says which).
   bool link_ok() const { return link_error_.empty(); }
+  // Whether writes can still go out (false only after an I/O failure; a reset robot still reads).
+  bool can_write() const { return !io_failed_; }
+  // True (once) when a write timed out or went out in part since the last call: the robot may hold a
+  // half packet and has not got the command.
+  bool take_write_fault() { return std::exchange(write_fault_, false); }
   const std::string& link_error() const { return link_error_; }
   const RobotState& state() const { return state_; }
   const arcos::SyncInfo& info() const { return info_; }
   const arcos::RobotParams& params() const { return params_; }
-  const Counters& counters() const;
+  // The counters so far (a copy: the owning thread's; other threads get them from the owner).
+  Counters counters() const;
+  // When the last packet went out whole.
   int64_t last_tx_ns() const { return last_tx_ns_; }
   int64_t last_rx_ns() const { return last_rx_ns_; }
   ByteStream& stream() { return *stream_; }
@@ -150,7 +162,7 @@ class Pioneer {
   arcos::SyncInfo info_;
   arcos::RobotParams params_;
   RobotState state_;
-  mutable Counters counters_;
+  Counters counters_;
 
   ConnectState connect_state_ = ConnectState::Idle;
   uint8_t awaiting_ = 0;          // sync reply we wait for
@@ -159,6 +171,8 @@ class Pioneer {
   size_t baud_index_ = 0;
   std::string failure_;
   std::string link_error_;
+  bool io_failed_ = false;
+  bool write_fault_ = false;
   int64_t last_tx_ns_ = 0;
   int64_t last_rx_ns_ = 0;
   int64_t last_byte_ns_ = 0;
