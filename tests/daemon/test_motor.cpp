@@ -12,6 +12,7 @@
 
 #include "fake_pioneer.hpp"
 #include "mrnav/core/geometry.hpp"
+#include "mrnav/core/log.hpp"
 #include "mrnav/daemon/motor.hpp"
 #include "mrnav/daemon/stats.hpp"
 #include "scripted_robot.hpp"
@@ -475,7 +476,7 @@ TEST(MotorLoop, HalfWrittenStopIsFollowedByAWholeOneWithin100ms) {
   rig.faulty->mode = FaultyStream::Mode::HalfOnce;
   rig.post(0.0, 0.0, 2);
   const int64_t t0 = rig.now();
-  rig.run_until(t0 + 200 * kMs, 10 * kMs);
+  rig.run_until(t0 + 200 * kMs);  // stepped at the loop's own deadlines
   const int64_t stop = rig.first_vel(0, t0);
   ASSERT_GE(stop, 0) << "no whole VEL 0 reached the robot";
   EXPECT_LE(stop - t0, 100 * kMs) << "VEL 0 after " << ns_to_ms(stop - t0) << " ms";
@@ -600,6 +601,9 @@ TEST(MotorThread, BlockedStderrAndBusyStatisticsDoNotDelayTheStop) {
   MonotonicClock clock;
   ASSERT_FALSE(pioneer.connect(clock));  // (it logs: before stderr is blocked)
 
+  // mrnavd's logger (stderr), restored at the end.
+  const auto previous_logger = spdlog::default_logger();
+  log::init("info");
   ::signal(SIGPIPE, SIG_IGN);
   int pipe_fds[2];
   ASSERT_EQ(::pipe2(pipe_fds, O_CLOEXEC), 0);
@@ -640,19 +644,21 @@ TEST(MotorThread, BlockedStderrAndBusyStatisticsDoNotDelayTheStop) {
   std::this_thread::sleep_for(std::chrono::milliseconds(600));
   const auto drove = fake.first(11, 300, 0);
   const auto stop = fake.first(11, 0, last);
-  thread.stop();
-  thread.join();
-  done = true;
-  hammer.join();
-  // stderr back; closing the pipe lets any writer that did block return (EPIPE).
+  const uint64_t queued = log_queue.queued();
+  // stderr back; closing the pipe lets any writer that did block return (EPIPE), then the threads end.
   ::dup2(saved_stderr, 2);
   ::close(saved_stderr);
   ::close(pipe_fds[0]);
   ::close(pipe_fds[1]);
+  thread.stop();
+  thread.join();
+  done = true;
+  hammer.join();
+  spdlog::set_default_logger(previous_logger);
   ASSERT_TRUE(drove) << "the robot never drove";
   ASSERT_TRUE(stop) << "the robot never received VEL 0";
   EXPECT_LE(*stop - last, 250 * kMs) << "VEL 0 arrived " << ns_to_ms(*stop - last) << " ms after the last command";
-  EXPECT_GT(log_queue.queued(), 0u) << "the motor thread's lines wait in the queue";
+  EXPECT_GT(queued, 0u) << "the motor thread's lines wait in the queue";
   EXPECT_TRUE(thread.clean_shutdown());
   EXPECT_GT(profile.snapshot().latency_count, 0u);
 }
