@@ -6,6 +6,8 @@
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
+#include <sys/file.h>
+#include <sys/ioctl.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <termios.h>
@@ -68,12 +70,15 @@ bool is_closed_errno(int e) { return e == EIO || e == ENXIO || e == ENODEV || e 
 
 class FdStream final : public ByteStream {
  public:
-  FdStream(int fd, std::string name, bool serial) : fd_(fd), name_(std::move(name)), serial_(serial) {
+  FdStream(int fd, std::string name, bool serial, bool exclusive = false)
+      : fd_(fd), name_(std::move(name)), serial_(serial), exclusive_(exclusive) {
     struct stat st {};
     socket_ = ::fstat(fd_, &st) == 0 && S_ISSOCK(st.st_mode);
   }
   ~FdStream() override {
-    if (fd_ >= 0) ::close(fd_);
+    if (fd_ < 0) return;
+    if (exclusive_) ::ioctl(fd_, TIOCNXCL);  // the flag outlives us while another holds the tty open
+    ::close(fd_);
   }
 
   IoResult read(std::span<uint8_t> out, int timeout_ms) override {
@@ -166,6 +171,7 @@ class FdStream final : public ByteStream {
   int fd_;
   std::string name_;
   bool serial_;
+  bool exclusive_ = false;
   bool socket_ = false;
   int baud_ = 0;
 };
@@ -183,6 +189,15 @@ std::unique_ptr<ByteStream> open_serial(const std::string& device, int baud) {
                                  device, baud));
   const int fd = ::open(device.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
   if (fd < 0) throw InputError(fmt::format("{}: cannot open the serial port: {}", device, std::strerror(errno)));
+  // One client per port: a second mrnavd (or anything else) interleaving commands would drive the robot
+  // with both. The lock is on the device itself (flock, released when we close it, also by a crash);
+  // TIOCEXCL also keeps out programs that do not lock (root excepted).
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int e = errno;
+    ::close(fd);
+    throw Error(fmt::format("{}: the serial port is in use by another program ({})", device,
+                            e == EWOULDBLOCK ? "locked" : std::strerror(e)));
+  }
   termios t{};
   if (::tcgetattr(fd, &t) != 0) {
     const int e = errno;
@@ -203,7 +218,8 @@ std::unique_ptr<ByteStream> open_serial(const std::string& device, int baud) {
     throw InputError(fmt::format("{}: cannot set raw 8N1 at {} baud: {}", device, baud, std::strerror(e)));
   }
   ::tcflush(fd, TCIOFLUSH);
-  return std::make_unique<FdStream>(fd, fmt::format("{} at {} baud", device, baud), true);
+  const bool exclusive = ::ioctl(fd, TIOCEXCL) == 0;
+  return std::make_unique<FdStream>(fd, fmt::format("{} at {} baud", device, baud), true, exclusive);
 }
 
 std::unique_ptr<ByteStream> open_tcp(const std::string& host, int port, int timeout_ms) {

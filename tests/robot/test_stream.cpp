@@ -114,4 +114,19 @@ TEST(Stream, OpenErrorsNameTheDevice) {
   EXPECT_FALSE(supported_baud(4800));
 }
 
+// One client per port: a second open while the first holds it fails naming the device; once the first
+// closes, the port opens again.
+TEST(Stream, SerialPortIsOpenedExclusively) {
+  Pty pty = open_pty();
+  auto first = open_serial(pty.slave_path, 9600);
+  try {
+    auto second = open_serial(pty.slave_path, 9600);
+    ADD_FAILURE() << "a second client opened " << pty.slave_path;
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(pty.slave_path + ": the serial port is in use"), std::string::npos) << e.what();
+  }
+  first.reset();
+  EXPECT_NO_THROW(open_serial(pty.slave_path, 9600));
+}
+
 }  // namespace

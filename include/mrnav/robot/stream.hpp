@@ -57,7 +57,8 @@ class ByteStream {
 bool supported_baud(int baud);
 
 // Opens a tty or pty slave as a raw 8N1 serial line without flow control (CLOCAL|CREAD, VMIN=VTIME=0),
-// flushed. Throws InputError naming the device when it cannot be opened or is not a tty.
+// flushed, and exclusive: locked (flock) and TIOCEXCL while open. Throws InputError naming the device when
+// it cannot be opened or is not a tty, Error when another program holds it.
 std::unique_ptr<ByteStream> open_serial(const std::string& device, int baud);
 // Connects to host:port with a timeout. Throws InputError on a bad address, Error when it cannot connect.
 std::unique_ptr<ByteStream> open_tcp(const std::string& host, int port, int timeout_ms = 2000);
