@@ -60,6 +60,7 @@ void read_robot(const Table& t, DaemonConfig::Robot& r) {
 
 void read_motor(const Table& t, DaemonConfig::Motor& m) {
   m.command_timeout_ms = int_key(t, "command_timeout_ms", m.command_timeout_ms, {20, 2000});
+  m.frame_age_ms = int_key(t, "frame_age_ms", m.frame_age_ms, {50, 10000});
   m.pulse_ms = int_key(t, "pulse_ms", m.pulse_ms, {20, 500});
   m.refresh_ms = int_key(t, "refresh_ms", m.refresh_ms, {50, 10000});
   m.link_timeout_ms = int_key(t, "link_timeout_ms", m.link_timeout_ms, {200, 10000});
@@ -309,6 +310,7 @@ MotorOptions motor_options(const DaemonConfig& c) {
   MotorOptions m;
   constexpr int64_t kMs = 1'000'000;
   m.command_timeout_ns = c.motor.command_timeout_ms * kMs;
+  m.frame_age_ns = c.motor.frame_age_ms * kMs;
   m.pulse_ns = c.motor.pulse_ms * kMs;
   m.refresh_ns = c.motor.refresh_ms * kMs;
   m.sip_timeout_ns = c.motor.link_timeout_ms * kMs;

@@ -35,6 +35,8 @@ MotorLoop::MotorLoop(robot::Pioneer& robot, Latest<MotorCommand>& commands, Late
     : robot_(robot), commands_(commands), odometry_(odometry), options_(options), profile_(profile) {}
 
 namespace {
+// Stamps up to this far ahead of the motor thread's clock are rounding between threads, not the future.
+constexpr int64_t kFutureSlackNs = 1'000'000;
 double fastest_wheel(const robot::RobotState& s) { return std::max(std::abs(s.left_mps), std::abs(s.right_mps)); }
 }  // namespace
 
@@ -73,7 +75,10 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
   if (faults_.load(std::memory_order_acquire) != 0) reason = StopReason::PipelineFault;
   else if (owe_stop_) reason = StopReason::WriteFault;
   else if (generation == 0) reason = StopReason::NoCommand;
-  else if (now_ns - command_.issued_ns > options_.command_timeout_ns) reason = StopReason::Stale;
+  else if (now_ns - command_.issued_ns > options_.command_timeout_ns || command_.issued_ns > now_ns + kFutureSlackNs ||
+           (command_.source.t_ns > 0 && (now_ns - command_.source.t_ns > options_.frame_age_ns ||
+                                         command_.source.t_ns > now_ns + kFutureSlackNs)))
+    reason = StopReason::Stale;
   else if (options_.stop_on_stall && (state.left_stall || state.right_stall)) reason = StopReason::Stall;
   else if (options_.has_bumpers && (state.front_bumpers || state.rear_bumpers)) reason = StopReason::Bumper;
 
@@ -83,8 +88,9 @@ MotorLoop::Step MotorLoop::step(int64_t now_ns) {
       if (reason_ == StopReason::NoCommand) log(log_, info, "motor: first command from the pipeline");
       else log(log_, info, "motor: commands flowing again after the stop ({})", to_string(reason_));
     } else if (reason == StopReason::Stale) {
-      log(log_, warn, "motor: stop: the newest command is {:.0f} ms old (timeout {:.0f} ms)",
-          ns_to_ms(now_ns - command_.issued_ns), ns_to_ms(options_.command_timeout_ns));
+      log(log_, warn, "motor: stop: the newest command is {:.0f} ms old (timeout {:.0f} ms), its frame {:.0f} ms "
+          "(limit {:.0f} ms)", ns_to_ms(now_ns - command_.issued_ns), ns_to_ms(options_.command_timeout_ns),
+          command_.source.t_ns > 0 ? ns_to_ms(now_ns - command_.source.t_ns) : 0.0, ns_to_ms(options_.frame_age_ns));
     } else if (reason == StopReason::NoCommand) {
       log(log_, debug, "motor: holding still until the first command");
     } else {

@@ -256,6 +256,41 @@ TEST(MotorLoop, StaleCommandStopsTheRobotWithin250ms) {
   EXPECT_GE(rig.first_vel(200, resumed), 0);
 }
 
+// Staleness is measured against the frame too: a fresh command from a frame captured 1.5 s ago (the
+// pipeline fell behind; limit 1 s) stops the robot, and so does a stamp in the future, which would never
+// go stale by its own clock.
+TEST(MotorLoop, OldFramesAndFutureStampsAreStale) {
+  Rig rig;
+  rig.run_until(2000 * kMs);  // (stamps before the clock's start are not stamps)
+  rig.post(0.3, 0.0);
+  rig.run_until(rig.now() + 50 * kMs, 10 * kMs);
+  ASSERT_EQ(rig.wheel_v, 300);
+  MotorCommand m;
+  m.v_mps = 0.3;
+  m.issued_ns = rig.now();
+  m.source = {2, rig.now() - 1500 * kMs};
+  rig.commands.write(m);
+  rig.run_until(rig.now() + 20 * kMs, 10 * kMs);
+  EXPECT_EQ(rig.loop->stop_reason(), StopReason::Stale);
+  EXPECT_EQ(rig.wheel_v, 0);
+
+  rig.post(0.3, 0.0, 3);
+  rig.run_until(rig.now() + 50 * kMs, 10 * kMs);
+  ASSERT_EQ(rig.wheel_v, 300);
+  m.issued_ns = rig.now() + 5000 * kMs;  // issued "in 5 s"
+  m.source = {4, rig.now() - 30 * kMs};
+  rig.commands.write(m);
+  rig.run_until(rig.now() + 20 * kMs, 10 * kMs);
+  EXPECT_EQ(rig.loop->stop_reason(), StopReason::Stale);
+  EXPECT_EQ(rig.wheel_v, 0);
+  m.issued_ns = rig.now();
+  m.source = {5, rig.now() + 2000 * kMs};  // a frame "from the future"
+  rig.commands.write(m);
+  rig.run_until(rig.now() + 20 * kMs, 10 * kMs);
+  EXPECT_EQ(rig.loop->stop_reason(), StopReason::Stale);
+  EXPECT_EQ(rig.wheel_v, 0);
+}
+
 TEST(MotorLoop, PipelineFaultStopsAtOnce) {
   Rig rig;
   rig.post(0.3, 0.0);

@@ -52,6 +52,7 @@ struct DaemonConfig {
 
   struct Motor {
     int command_timeout_ms = 200;
+    int frame_age_ms = 1000;
     int pulse_ms = 400;
     int refresh_ms = 1000;
     int link_timeout_ms = 2000;

@@ -9,7 +9,8 @@
 // time; a deterministic simulation runner calls it directly on simulated time.
 //
 // The robot is stopped (VEL 0 + RVEL 0, or VEL2 0 0) when: no command has arrived yet; the newest
-// command is older than command_timeout (the pipeline stalled or was stopped); the pipeline reported a
+// command is older than command_timeout (the pipeline stalled or was stopped), its frame older than
+// frame_age, or either stamp lies in the future; the pipeline reported a
 // fault; a wheel stalled (stop_on_stall); a bumper is pressed (only when has_bumpers: some robots report
 // every bumper bit set); a write to the robot timed out or went out in part (until a whole stop has
 // gone out, retried every write_retry_ns); the daemon shuts down (then also STOP and CLOSE).
@@ -45,6 +46,9 @@ class Profile;
 
 struct MotorOptions {
   int64_t command_timeout_ns = 200'000'000;  // stop when the newest command is older
+  // ... or made from a frame captured longer ago than this (the pipeline fell behind), or stamped in the
+  // future (a clock that jumped, a producer's bug: such a command would never go stale).
+  int64_t frame_age_ns = 1'000'000'000;
   int64_t pulse_ns = 400'000'000;            // send something at least this often (<= 500 ms)
   int64_t refresh_ns = 1'000'000'000;        // re-send the current setpoint this often
   int64_t min_interval_ns = 20'000'000;      // between setpoint changes (a stop is never delayed)
