@@ -20,6 +20,7 @@ else()
 endif()
 option(MRNAV_BUILD_TESTS "Build the test suite and benchmarks" ${mrnav_top_level})
 option(MRNAV_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(MRNAV_TSAN "Build with ThreadSanitizer (tools/run tsan)" OFF)
 option(MRNAV_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
