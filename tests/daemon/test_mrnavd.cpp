@@ -522,14 +522,16 @@ FaultRun drive_then_fault(test::FakePioneer& robot, Fault fault, std::atomic<int
   MonotonicClock clock;
   FaultRun out;
   daemon::Daemon d(std::move(config), clock);
-  std::thread runner([&] { out.status = d.run(); });
+  std::atomic<int> status{-1};  // the runner's, polled here
+  std::thread runner([&] { status = d.run(); });
   for (int i = 0; i < 300 && robot.v_mm_s() != 200; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   EXPECT_EQ(robot.v_mm_s(), 200) << "the robot never drove";
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   fault();
-  for (int i = 0; i < 1000 && out.status < 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  if (out.status < 0) d.request_stop("test gave up", 0);
+  for (int i = 0; i < 1000 && status.load() < 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  if (status.load() < 0) d.request_stop("test gave up", 0);
   runner.join();
+  out.status = status.load();
   if (when.load() > 0) out.stop = robot.first(11, 0, when.load());
   out.stop_and_close = robot.first(29, std::nullopt, when.load()) && robot.first(2, std::nullopt, when.load());
   return out;
