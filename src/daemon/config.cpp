@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 
 #include <fmt/core.h>
 
@@ -42,6 +43,7 @@ void read_robot(const Table& t, DaemonConfig::Robot& r) {
   r.sync_attempts = int_key(t, "sync_attempts", r.sync_attempts, {1, 100});
   r.drive = t.string("drive", r.drive, {"vel-rvel", "vel2"});
   r.enable_motors = t.boolean("enable_motors", r.enable_motors);
+  r.state_dir = t.string("state_dir", r.state_dir);
   r.sonar = t.boolean("sonar", r.sonar);
   r.sonar_stop_m = t.number("sonar_stop_m", r.sonar_stop_m, {0, 3});
   r.sonar_margin_m = t.number("sonar_margin_m", r.sonar_margin_m, {0, 0.5});
@@ -58,6 +60,7 @@ void read_robot(const Table& t, DaemonConfig::Robot& r) {
 
 void read_motor(const Table& t, DaemonConfig::Motor& m) {
   m.command_timeout_ms = int_key(t, "command_timeout_ms", m.command_timeout_ms, {20, 2000});
+  m.frame_age_ms = int_key(t, "frame_age_ms", m.frame_age_ms, {50, 10000});
   m.pulse_ms = int_key(t, "pulse_ms", m.pulse_ms, {20, 500});
   m.refresh_ms = int_key(t, "refresh_ms", m.refresh_ms, {50, 10000});
   m.link_timeout_ms = int_key(t, "link_timeout_ms", m.link_timeout_ms, {200, 10000});
@@ -272,6 +275,10 @@ void apply_overrides(DaemonConfig& c, const Overrides& o) {
     c.source.spec = *o.source;
   }
   if (o.goal) c.goal.file = *o.goal;
+  if (o.state_dir) {
+    if (o.state_dir->empty()) throw InputError("--state-dir: empty path");
+    c.robot.state_dir = *o.state_dir;
+  }
   if (o.log_level) {
     if (!log::valid_level(*o.log_level))
       throw InputError(fmt::format("--log-level '{}': not one of trace, debug, info, warn, error, off", *o.log_level));
@@ -303,6 +310,7 @@ MotorOptions motor_options(const DaemonConfig& c) {
   MotorOptions m;
   constexpr int64_t kMs = 1'000'000;
   m.command_timeout_ns = c.motor.command_timeout_ms * kMs;
+  m.frame_age_ns = c.motor.frame_age_ms * kMs;
   m.pulse_ns = c.motor.pulse_ms * kMs;
   m.refresh_ns = c.motor.refresh_ms * kMs;
   m.sip_timeout_ns = c.motor.link_timeout_ms * kMs;
@@ -313,8 +321,19 @@ MotorOptions motor_options(const DaemonConfig& c) {
   m.sonar_stop_m = c.robot.sonar ? c.robot.sonar_stop_m : 0.0;
   m.sonar_margin_m = c.robot.sonar_margin_m;
   m.sonar_max_age_ns = c.robot.sonar_max_age_ms * kMs;
-  if (c.robot.decel_mps2 > 0) m.sonar_decel_mps2 = c.robot.decel_mps2;
+  if (c.robot.decel_mps2 > 0) m.sonar_decel_mps2 = m.stop_decel_mps2 = c.robot.decel_mps2;
   return m;
 }
+
+std::filesystem::path state_dir(const DaemonConfig& c) {
+  if (!c.robot.state_dir.empty()) return c.robot.state_dir;
+  if (const char* env = std::getenv("STATE_DIRECTORY"); env && *env) {
+    const std::string_view v(env);
+    return std::filesystem::path(std::string(v.substr(0, v.find(':'))));  // systemd joins several with ':'
+  }
+  return {};
+}
+
+std::filesystem::path motors_marker(const std::filesystem::path& dir) { return dir / "motors-armed"; }
 
 }  // namespace mrnav::daemon

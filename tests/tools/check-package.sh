@@ -73,10 +73,11 @@ grep -q 'systemd-tmpfiles --create mrnav.conf' "$control/postinst" || fail "post
 
 # --- files
 contents=$(dpkg-deb --contents "$deb" | awk '{ print $6 }' | sed 's|^\./|/|')
-for f in /usr/bin/mrnav /usr/bin/mrnavd /etc/mrnav/mrnavd.toml /usr/lib/systemd/system/mrnavd.service \
+for f in /usr/bin/mrnav /usr/bin/mrnavd /usr/bin/mrnavd-stop-robot /etc/mrnav/mrnavd.toml /usr/lib/systemd/system/mrnavd.service \
          /usr/lib/udev/rules.d/99-pioneer.rules /usr/lib/sysusers.d/mrnav.conf /usr/lib/tmpfiles.d/mrnav.conf \
          /usr/share/man/man1/mrnav.1.gz /usr/share/man/man8/mrnavd.8.gz /usr/share/mrnav/scenarios/lab-6m.toml \
-         /usr/share/doc/mrnav/README.md /usr/share/doc/mrnav/install.md /usr/share/doc/mrnav/calibration.md; do
+         /usr/share/doc/mrnav/README.md /usr/share/doc/mrnav/install.md /usr/share/doc/mrnav/calibration.md \
+         /usr/share/doc/mrnav/safety.md; do
   grep -qx "$f" <<< "$contents" || fail "the package lacks $f"
 done
 if grep -q '^/usr/local' <<< "$contents"; then fail "files under /usr/local: $(grep '^/usr/local' <<< "$contents" | head -3)"; fi
@@ -98,6 +99,8 @@ grep -q 'calibrate' <<< "$(man -l "$root/usr/share/man/man1/mrnav.1.gz" 2>/dev/n
 unit=$root/usr/lib/systemd/system/mrnavd.service
 grep -qx 'ExecStart=/usr/bin/mrnavd --config /etc/mrnav/mrnavd.toml' "$unit" ||
   fail "the unit's ExecStart: $(grep ExecStart "$unit")"
+grep -qx 'ExecStopPost=/usr/bin/mrnavd-stop-robot --config /etc/mrnav/mrnavd.toml' "$unit" ||
+  fail "the unit's ExecStopPost (the helper that stops a robot left driving): $(grep ExecStopPost "$unit")"
 if grep -v '^#' "$unit" | grep -q /usr/local; then fail "the unit names /usr/local: $(grep /usr/local "$unit")"; fi
 mkdir -p "$out/verify"
 sed -e "s|/usr/bin/mrnavd|$root/usr/bin/mrnavd|" -e "s|/etc/mrnav/|$root/etc/mrnav/|" "$unit" > "$out/verify/mrnavd.service"
