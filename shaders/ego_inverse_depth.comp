@@ -1,7 +1,7 @@
 #version 450
 #extension GL_GOOGLE_include_directive : require
 #include "ego.glsl"
-// Inverse depth from translational flow and its Kalman fusion (algorithms.md 3; Arkin et al. 2013, 3.2).
+// Inverse depth from translational flow and its Kalman fusion (docs/algorithms.md A 3; Arkin et al. 2013, 3.2).
 // Measurement: the translational flow is linear in the inverse depth rho, u_t = rho a(x) with
 // a = d(pixel)/d(rho) (= A(x) t for the linear motion field); rho = a^T u_t / |a|^2, refined by one
 // Gauss-Newton step on the exact two-view transfer, with variance sigma_flow^2 / |a|^2. It is gated where

@@ -3,7 +3,7 @@
 #include "image.glsl"
 #include "ego.glsl"
 #include "ego_reduce.glsl"
-// Dense egomotion from image gradients (Srinivasan, Roberts, Dellaert, ICVS 2013; algorithms.md 2.2):
+// Dense egomotion from image gradients (Srinivasan, Roberts, Dellaert, ICVS 2013; docs/algorithms.md A 2.2):
 // one Gauss-Newton / IRLS pass at one pyramid level. For every pixel x of frame A with basis inverse
 // depth rho(x), the current motion warps x into B exactly (proj(R^T (n, 1) - rho R^T t)), and the
 // linearised brightness constancy row

@@ -12,7 +12,7 @@ namespace mrnav::test {
 std::optional<TumPair> load_tum_pair() {
   auto dir = data_file("rgbd/tum-fr1-desk-a");
   if (!dir) return std::nullopt;
-  // Intrinsics and distortion of the fr1 colour camera (../shared/data/README.md).
+  // Intrinsics and distortion of the fr1 colour camera (the TUM fr1 calibration, docs/testing.md).
   const auto k = ego::parse_intrinsics("517.3,516.5,318.6,255.3,0.2624,-0.9531,-0.0054,0.0026,1.1633", 640, 480);
   const auto seq = ego::read_sequence(*dir, k);
   TumPair p;

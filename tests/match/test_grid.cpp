@@ -251,7 +251,7 @@ TEST(GridMatcher, RecoversKnownPosesFromRenderedViews) {
   RecordProperty("success", testing::PrintToString(ok) + "/" + testing::PrintToString(n));
 }
 
-// Sign convention (algorithms.md 6): the robot 1 m directly behind the goal sees the goal at (1, 0, 0).
+// Sign convention (docs/algorithms.md B 6): the robot 1 m directly behind the goal sees the goal at (1, 0, 0).
 TEST(GridMatcher, RobotOneMetreBehindGoalSeesGoalAtOneZeroZero) {
   const synth::World w = synth::example_room(5, 6.0, 5.0);
   const GridParams gp = room_grid();

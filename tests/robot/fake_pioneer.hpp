@@ -1,6 +1,6 @@
 #pragma once
 // An in-process fake ARCOS server for the driver and daemon tests (the simulator's Pioneer replaces it in
-// the closed-loop tests). It speaks what robot-io.md section 1 says a P3 does: echoes SYNC0/SYNC1, answers
+// the closed-loop tests). It speaks what docs/robot-io.md section 1 says a P3 does: echoes SYNC0/SYNC1, answers
 // SYNC2 with name/class/subclass, OPEN starts a standard SIP every sip_period, VEL/RVEL/VEL2/STOP set the
 // wheels, CLOSE returns to the wait state. It records every byte and command it receives, with times.
 //

@@ -1,4 +1,4 @@
-// ARCOS codec: the worked checksums of robot-io.md, the real SIP test vector, framing and resync.
+// ARCOS codec: the worked checksums of docs/robot-io.md, the real SIP test vector, framing and resync.
 #include <fstream>
 #include <random>
 

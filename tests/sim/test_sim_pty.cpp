@@ -28,7 +28,7 @@ namespace {
 
 constexpr int64_t kMs = 1'000'000;
 
-// The client side: a serial port opened the way robot-io.md section 1.4 says.
+// The client side: a serial port opened the way docs/robot-io.md section 1.4 says.
 class SerialClient {
  public:
   explicit SerialClient(const std::string& device) {

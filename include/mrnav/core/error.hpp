@@ -6,7 +6,7 @@
 
 namespace mrnav {
 
-// Exit statuses shared by every program (DESIGN.md): 0 done, 1 the job ran but failed, 2 bad input or usage.
+// Exit statuses shared by every program (docs/architecture.md): 0 done, 1 the job ran but failed, 2 bad input or usage.
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitFailed = 1;
 inline constexpr int kExitUsage = 2;

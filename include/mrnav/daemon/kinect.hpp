@@ -1,5 +1,5 @@
 #pragma once
-// Kinect v1 through libfreenect (robot-io.md section 4): 640x480 FREENECT_DEPTH_11BIT raw disparity,
+// Kinect v1 through libfreenect (docs/robot-io.md section 4): 640x480 FREENECT_DEPTH_11BIT raw disparity,
 // converted to metres on the CPU (2047 = no data), and 640x480 FREENECT_VIDEO_RGB as the frame's image.
 // Those two modes are also the only ones Debian's fakenect replays, so the same code runs on a recording
 // (`fakenect DIR mrnavd ...`; the test writes its own recording in fakenect's format).

@@ -1,5 +1,5 @@
 #pragma once
-// V4L2 capture (robot-io.md section 3): raw ioctls, mmap streaming, native GREY or YUYV, monotonic
+// V4L2 capture (docs/robot-io.md section 3): raw ioctls, mmap streaming, native GREY or YUYV, monotonic
 // kernel timestamps, newest-frame draining, dropped-frame detection from sequence gaps, and a reopen loop
 // after the device vanishes (ENODEV: a USB camera unplugged).
 //

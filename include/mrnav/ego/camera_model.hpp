@@ -6,7 +6,7 @@
 //   pixel = (fx xd + cx, fy yd + cy).
 // Camera axes: x right, y down, z forward (geometry.hpp). Motion between frames A and B: x_A = R_AB x_B + t_AB.
 //
-// The motion field (Longuet-Higgins & Prazdny; algorithms.md 2.3) in normalised coordinates, for a small
+// The motion field (Longuet-Higgins & Prazdny; docs/algorithms.md A 2.3) in normalised coordinates, for a small
 // motion m = (t, omega) of B relative to A (R_AB = exp([omega]x), t_AB = t) and a point of inverse depth rho:
 //   flow_n = rho * A_n(n) t + B_n(n) omega,
 //   A_n = [[-1, 0, x], [0, -1, y]],   B_n = [[x y, -(1 + x^2), y], [1 + y^2, -x y, -x]],

@@ -1,5 +1,5 @@
 #pragma once
-// Translational flow and fused inverse depth on the GPU (Arkin et al. 2013, 3.2; algorithms.md 3), for a
+// Translational flow and fused inverse depth on the GPU (Arkin et al. 2013, 3.2; docs/algorithms.md A 3), for a
 // stream of frame pairs A -> B with their flow and estimated motion:
 //   1. rotational subtraction:  u_t = u - u_rot(omega)                       (ego_rotational)
 //   2. inverse depth of A from u_t = rho a(x), variance sigma_flow^2 / |a|^2, gated where |a| is small

@@ -1,5 +1,5 @@
 #pragma once
-// The egomotion and depth stage of the frame path, one frame pair at a time (DESIGN.md steps 3-5):
+// The egomotion and depth stage of the frame path, one frame pair at a time (docs/architecture.md, "One frame"; docs/ego-and-depth.md):
 //   pyramid of the new frame -> egomotion from image gradients (coarse to fine, IRLS) and, when a flow
 //   field is given, the fit to that flow, refined by the depth-free epipolar constraint -> the translation
 //   scale -> rotational subtraction, inverse depth and its fusion, compact outputs, propagation

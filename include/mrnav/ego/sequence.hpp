@@ -5,9 +5,9 @@
 //    `t tx ty tz qx qy qz qw`, world from camera, camera axes x right / y down / z forward), odometry.txt
 //    (`t x y theta`: the robot's odometry, metres and radians) and camera.toml (with an optional
 //    `depth_scale`, metres per depth unit, default 0.001);
-//  - an RGB-D pair in the layout of ../shared/data/rgbd/tum-fr1-desk-a: img_prev.png, img_curr.png,
+//  - an RGB-D pair in the layout of the TUM RGB-D pair of the evaluation data (docs/testing.md): img_prev.png, img_curr.png,
 //    dep_prev.png (16-bit, metres * 5000), pose_prev.txt and pose_curr.txt (`tx ty tz qx qy qz qw`);
-//  - a recorded image folder in the layout of ../shared/data/seq/* (KITTI, TUM): the frames as PNGs in
+//  - a recorded image folder in the layout of the evaluation data's recorded sequences (KITTI, TUM; docs/testing.md): the frames as PNGs in
 //    image_0/, rgb/ or images/ (in name order), intrinsics.txt (`key value` lines: width, height, fx, fy,
 //    cx, cy and optionally k1 k2 p1 p2 k3 or d0..d4; other keys ignored) and optionally groundtruth.txt
 //    (TUM with timestamps, world from camera), matched to the frames by the timestamp in the file name

@@ -16,7 +16,7 @@
 // brute-force optimum, ties broken the same way (the first in (rotation, tx, ty) order).
 //
 // What the controller reads: goal_in_current = T_CG = T_GC^-1, the goal's pose in the current robot
-// frame (robot 1 m directly behind the goal => (1, 0, 0)), as in algorithms.md section 6.
+// frame (robot 1 m directly behind the goal => (1, 0, 0)), as in docs/algorithms.md B 6.
 #include <cstdint>
 #include <expected>
 #include <string>

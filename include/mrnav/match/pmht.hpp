@@ -1,5 +1,5 @@
 #pragma once
-// PMHT line matcher (Streit & Luginbuhl 1995, as EM; algorithms.md section 4): goal lines are targets,
+// PMHT line matcher (Streit & Luginbuhl 1995, as EM; docs/algorithms.md B 4): goal lines are targets,
 // current lines are measurements, each measurement comes from one target or from clutter, and a target
 // may produce several measurements (a broken edge). One unknown similarity T maps the goal into the
 // current image.

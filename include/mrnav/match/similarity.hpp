@@ -31,7 +31,7 @@ struct Similarity2 {
 // The similarity about a centre c: x' = c + t + s R (x - c).
 Similarity2 similarity_about(const Eigen::Vector2d& centre, double theta, double scale, double tx, double ty);
 
-// Weighted Procrustes / Umeyama in 2D (algorithms.md 4.3): the similarity (rigid with
+// Weighted Procrustes / Umeyama in 2D (docs/algorithms.md B 4.3): the similarity (rigid with
 // with_scale = false) minimising sum w_i |b_i - T a_i|^2. Empty when the weights vanish or the a_i
 // coincide.
 std::optional<Similarity2> fit_similarity(std::span<const Eigen::Vector2d> a, std::span<const Eigen::Vector2d> b,

@@ -1,5 +1,5 @@
 #pragma once
-// From the recovered offset to the goal to a differential-drive command (algorithms.md section 6).
+// From the recovered offset to the goal to a differential-drive command (docs/algorithms.md B 6).
 //
 // GoalTracker keeps the goal's pose in the robot's ODOMETRY frame, so that frames without a confident
 // match are bridged by odometry: a confident match measured at a frame's capture time t_c becomes

@@ -1,6 +1,6 @@
 #pragma once
-// The optic-flow depth pathway's GPU extension (Arkin et al. 2013, Figure 2, left branch; DESIGN.md
-// steps 2-5): for every frame after the first,
+// The optic-flow depth pathway's GPU extension (Arkin et al. 2013, Figure 2, left branch;
+// docs/pathways/flow-grid.md): for every frame after the first,
 //   TV-L1 flow of the previous frame into this one (vision::TvL1Flow, stream mode: its own pyramid,
 //   warm start, fixed cost; config [flow], preset video by default)       marks "flow pyramid", "flow"
 //   -> egomotion from that flow (the flow fit of ego::EgoPipeline, refined by the epipolar constraint)

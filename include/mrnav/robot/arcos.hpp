@@ -1,5 +1,5 @@
 #pragma once
-// ARCOS / P2OS packet protocol of the Pioneer 3 (see ../shared/specs/robot-io.md section 1):
+// ARCOS / P2OS packet protocol of the Pioneer 3 (see docs/robot-io.md section 1):
 //   FA FB | count N | N-2 bytes of body (command or packet type, then arguments / payload) | checksum BE
 // N counts the body and the checksum. 16-bit arguments and payload fields are little-endian; the
 // checksum is big-endian. Shared by the client driver (robot::Pioneer) and the simulated Pioneer.
@@ -148,7 +148,7 @@ struct SyncInfo {
 std::optional<SyncInfo> parse_sync2(const Packet& p);
 Packet build_sync2(const SyncInfo& info);
 
-// Standard SIP (type 0x32 stopped / 0x33 moving), raw fields as sent (robot-io.md section 1.7).
+// Standard SIP (type 0x32 stopped / 0x33 moving), raw fields as sent (docs/robot-io.md section 1.7).
 struct SonarReading {
   uint8_t number;
   uint16_t range;
@@ -183,7 +183,7 @@ struct Sip {
 std::expected<Sip, std::string> parse_sip(const Packet& p, Sip& out);
 Packet build_sip(const Sip& sip);
 
-// Conversion factors by robot subclass (ARIA params/*.p; robot-io.md section 1.7).
+// Conversion factors by robot subclass (ARIA params/*.p; docs/robot-io.md section 1.7).
 struct RobotParams {
   std::string subclass;
   double dist_conv = 1.0;     // mm per position unit

@@ -1,5 +1,5 @@
 #pragma once
-// The Pioneer 3 client driver: ARCOS over a ByteStream (robot-io.md section 1).
+// The Pioneer 3 client driver: ARCOS over a ByteStream (docs/robot-io.md section 1).
 //
 //   connect:  SYNC0 -> SYNC1 -> SYNC2 (each after the previous echo, sync_timeout_ms per reply), with
 //             recovery: a SIP during sync means the robot is still open from an earlier session (send

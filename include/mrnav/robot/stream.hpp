@@ -1,7 +1,7 @@
 #pragma once
 // Byte streams to a robot: a serial tty (termios raw 8N1 at a chosen baud), a pseudo-terminal (tests and
 // the simulated Pioneer; a pty slave is a tty, so the same code opens it), TCP (MobileSim/AMRISim on port
-// 8101), or one end of an in-process socket pair (tests). See ../shared/specs/robot-io.md sections 1.4, 2.
+// 8101), or one end of an in-process socket pair (tests). See docs/robot-io.md sections 1.4, 2.
 //
 // Contract: a ByteStream is used by one thread at a time (the motor thread owns the serial port alone).
 // Every call returns within its timeout: reads and writes go through poll() on a non-blocking descriptor.

@@ -1,5 +1,5 @@
 #pragma once
-// The simulated Pioneer's controller: the ARCOS server side of robot-io.md section 1, on simulated time,
+// The simulated Pioneer's controller: the ARCOS server side of docs/robot-io.md section 1, on simulated time,
 // transport-free (bytes in, bytes out). It
 //  - frames and checks client bytes with robot::arcos::PacketReader (bad checksums, bad counts, garbage
 //    between packets are counted and skipped; it resynchronises on FA FB);

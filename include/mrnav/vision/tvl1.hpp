@@ -1,6 +1,6 @@
 #pragma once
 // TV-L1 dense optical flow on the GPU (Zach, Pock, Bischof 2007, as the IPOL reference of Sanchez,
-// Meinhardt-Llopis and Facciolo 2013 sets it out; shared/specs/algorithms.md section 1.1). The CPU
+// Meinhardt-Llopis and Facciolo 2013 sets it out; docs/algorithms.md A 1.1). The CPU
 // twin is vision/tvl1_ref.hpp; tests/vision/test_tvl1*.cpp compare them stage by stage and whole.
 //
 // Contract (TvL1Flow): created once at setup for one image size and parameter set, on the thread that

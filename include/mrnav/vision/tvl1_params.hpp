@@ -1,6 +1,6 @@
 #pragma once
 // TV-L1 optical flow parameters: the Zach-Pock-Bischof duality scheme as set out in the IPOL reference
-// (Sanchez, Meinhardt-Llopis, Facciolo 2013; shared/specs/algorithms.md section 1.1), plus the schedule
+// (Sanchez, Meinhardt-Llopis, Facciolo 2013; docs/algorithms.md A 1.1), plus the schedule
 // that decides where the iterations are spent. One plain struct shared by the GPU solver
 // (vision::TvL1Flow), its CPU reference (vision::ref::tvl1_flow), the `mrnav flow` options and the
 // `[flow]` table of a config file.
