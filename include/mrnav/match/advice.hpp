@@ -115,8 +115,9 @@ std::vector<AdviceShape> advice_in_goal_frame(const Advice& advice, double scale
 // The advice rasterised as an occupancy grid in the goal's robot frame: every outline occupied, every
 // cell seen (a plan shows the whole room).
 OccupancyGrid advice_grid(const Advice& advice, const GridGeometry& geometry, double scale);
-// The scales searched: 1 +- max_error in steps of step. A scale off by half a step puts the far wall of
-// lab-6m (4.5 m ahead of the goal) 6 cm off at the default 2.5% (`mrnav sim advice --bench`, dev seeds).
+// The scales searched: 1 +- max_error in steps of step. A scale off by half a step moves an outline d
+// metres from the goal by d * step / 2: about 6 cm at 5 m with the default 2.5%, within the reach
+// tolerance. `mrnav sim advice --bench` (development seeds) pins the step.
 std::vector<double> advice_scales(double max_error = 0.2, double step = 0.025);
 
 struct AdviceMatch {
