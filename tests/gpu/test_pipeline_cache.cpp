@@ -33,6 +33,17 @@ void write_all(const fs::path& p, const std::vector<uint8_t>& data) {
   out.write(reinterpret_cast<const char*>(data.data()), std::streamsize(data.size()));
 }
 
+// A pipeline cache of `bytes` bytes whose header (VkPipelineCacheHeaderVersionOne) says the given
+// version and device id, with this device's vendor and UUID, then `fill` bytes.
+std::vector<uint8_t> cache_with_header(const vk::PhysicalDeviceProperties& props, size_t bytes, uint32_t version,
+                                       uint32_t device_id, uint8_t fill = 0) {
+  std::vector<uint8_t> data(bytes, fill);
+  const uint32_t header[4] = {32, version, props.vendorID, device_id};
+  std::memcpy(data.data(), header, sizeof header);
+  std::memcpy(data.data() + 16, props.pipelineCacheUUID.data(), VK_UUID_SIZE);
+  return data;
+}
+
 // A fresh cache directory per test, named in MRNAV_PIPELINE_CACHE for the Contexts the test makes.
 class PipelineCache : public ::testing::Test {
  protected:
@@ -85,10 +96,7 @@ TEST_F(PipelineCache, AnotherDevicesFileIsRebuiltForThisOne) {
     file = a.pipeline_cache_file();
   }
   // Version-one header of another device id with this device's UUID, then some bytes.
-  std::vector<uint8_t> other(64, 0xab);
-  const uint32_t header[4] = {32, VK_PIPELINE_CACHE_HEADER_VERSION_ONE, props.vendorID, props.deviceID + 1};
-  std::memcpy(other.data(), header, sizeof header);
-  std::memcpy(other.data() + 16, props.pipelineCacheUUID.data(), VK_UUID_SIZE);
+  const std::vector<uint8_t> other = cache_with_header(props, 64, VK_PIPELINE_CACHE_HEADER_VERSION_ONE, props.deviceID + 1, 0xab);
   write_all(file, other);
   EXPECT_EQ(gpu::check_pipeline_cache(other, props), gpu::CacheLoad::Mismatch);
   {
@@ -113,10 +121,7 @@ TEST_F(PipelineCache, WhatIsNotACacheIsRebuilt) {
   }
   const std::vector<uint8_t> short_file(10, 0);
   EXPECT_EQ(gpu::check_pipeline_cache(short_file, props), gpu::CacheLoad::Corrupt);
-  std::vector<uint8_t> version_two(48, 0);
-  const uint32_t header[4] = {32, 2, props.vendorID, props.deviceID};
-  std::memcpy(version_two.data(), header, sizeof header);
-  std::memcpy(version_two.data() + 16, props.pipelineCacheUUID.data(), VK_UUID_SIZE);
+  const std::vector<uint8_t> version_two = cache_with_header(props, 48, 2, props.deviceID);
   EXPECT_EQ(gpu::check_pipeline_cache(version_two, props), gpu::CacheLoad::Corrupt);
   std::vector<uint8_t> long_header = version_two;
   const uint32_t too_long[2] = {4096, VK_PIPELINE_CACHE_HEADER_VERSION_ONE};
@@ -154,7 +159,9 @@ TEST(PipelineCacheDir, FollowsTheEnvironmentInOrder) {
   EXPECT_EQ(gpu::pipeline_cache_dir(), fs::path("/x/xdg/mrnav"));
   ::unsetenv("XDG_CACHE_HOME");
   const char* home = std::getenv("HOME");
-  if (home && *home) EXPECT_EQ(gpu::pipeline_cache_dir(), fs::path(home) / ".cache" / "mrnav");
+  if (home && *home) {
+    EXPECT_EQ(gpu::pipeline_cache_dir(), fs::path(home) / ".cache" / "mrnav");
+  }
 }
 
 TEST(PipelineCacheDir, AnUnwritableDirectoryIsAnErrorNamingIt) {
