@@ -202,7 +202,7 @@ std::vector<Line3> goal_lines_3d(const daemon::DaemonConfig& config, const Goal&
 std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& config, const Goal& goal,
                                                    std::shared_ptr<GoalTracker> tracker) {
   if (!goal.lines || goal.lines->lines.lines.empty())
-    throw InputError(fmt::format("goal {}: has no lines for the line pathway (it has: {})", goal.source.string(),
+    throw InputError(fmt::format("goal {}: has no lines for the line pathway (it has: {})", goal.name(),
                                  goal.pathways()));
   return std::make_unique<LineMatcher>(config, goal, std::move(tracker));
 }

@@ -391,7 +391,7 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
     const GoalGrid* g = goal.grid(name);
     if (!g)
       throw InputError(fmt::format("goal {}: has no occupancy grid for the {} pathway (it has: {})",
-                                   goal.source.string(), name, goal.pathways()));
+                                   goal.name(), name, goal.pathways()));
     const bool flow = name == "flow-grid";
     const match::Advice* advice = goal.advice ? &*goal.advice : nullptr;
     p.parts.matcher = std::make_unique<GridPathwayMatcher>(
@@ -412,7 +412,7 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
       lg = &with_lines;
     }
     if (!lg->lines)
-      throw InputError(fmt::format("goal {}: has no lines for the line pathway (it has: {})", goal.source.string(),
+      throw InputError(fmt::format("goal {}: has no lines for the line pathway (it has: {})", goal.name(),
                                    goal.pathways()));
     p.parts.matcher = make_line_matcher(pc, *lg, p.tracker);
     p.parts.gpu.push_back(std::make_unique<FlfExtension>(flf_params(pc)));

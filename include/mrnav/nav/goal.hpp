@@ -63,6 +63,8 @@ struct GoalLines {
 
 struct Goal {
   std::filesystem::path source;  // the file it was loaded from (empty for a goal made in memory)
+  // For messages: the file, or "recorded in this run" for a goal made in memory.
+  std::string name() const { return source.empty() ? std::string("recorded in this run") : source.string(); }
   std::string kind = "recorded";  // recorded | advice-lines | advice-map | advice-sketch | advice-landmarks
   std::optional<Pose2> world_pose;
   std::optional<Intrinsics> intrinsics;  // of the recorded views (the pipeline's working size)
