@@ -1,7 +1,8 @@
 // libFuzzer: a connected Pioneer driver fed arbitrary bytes from the robot, with time advancing as the
 // input says (so that the mid-packet gap rule is exercised). The driver must never crash, never accept a
 // bad packet as a SIP (its SIP count must equal the number of valid SIP frames an independent reader
-// finds in the same bytes, flushing partial frames at the same gaps), and keep its state finite.
+// finds in the same bytes, flushing partial frames at the same gaps), keep its state finite, and end the
+// link exactly when those bytes hold a valid reset or maintenance packet.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -47,14 +48,17 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   size_t at = 0;
   std::vector<uint8_t> seen;
   uint64_t genuine = 0;
+  bool reset = false;
   auto count_valid = [&] {
     // The independent reader: valid standard SIP frames in what was fed since the last flush.
     arcos::PacketReader r;
     arcos::Sip sip;
     for (size_t i = 0; i < seen.size(); i += 64) {
       r.feed(std::span<const uint8_t>(seen).subspan(i, std::min<size_t>(64, seen.size() - i)));
-      while (auto q = r.next())
+      while (auto q = r.next()) {
         if (arcos::parse_sip(*q, sip)) ++genuine;
+        if (q->type() == arcos::kResetPacket || q->type() == arcos::kMaintenancePacket) reset = true;
+      }
     }
     seen.clear();
   };
@@ -74,6 +78,6 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   require(s.sips - base == genuine);
   require(std::isfinite(s.odometry.x) && std::isfinite(s.odometry.y) && std::isfinite(s.odometry.theta));
   require(std::isfinite(s.v_mps) && std::isfinite(s.w_radps) && std::isfinite(s.battery_v));
-  require(p->link_ok());
+  require(p->link_ok() == !reset);
   return 0;
 }
