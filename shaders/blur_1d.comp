@@ -14,8 +14,9 @@
 // is then two decimating passes, a third of the work of full-size passes and a resampling.
 // Each invocation writes kOut consecutive outputs along the axis. With a radius of at most kWindow (the
 // TV-L1 presmoothing's 4 and every 1/2 zoom's 5) it loads their source samples once into registers and
-// weights them there (taps past the radius weigh 0, adding exact zeros): on lavapipe, where every load
-// is a per-lane gather, 1024x436 passes took 2.0 against 8.5 ms with one output and 2r + 2 loads each.
+// weights them there (taps past the radius weigh 0, adding exact zeros): each sample is loaded once for
+// all the outputs that use it, where on a CPU device every load is a per-lane gather (`mrnav bench flow`
+// times the passes as part of the flow).
 // CPU reference: vision::ref::blur_1d (double), after vision::ref::tvl1_normalize when kAffine; for
 // kDecimate on both axes, vision::ref::zoom_out(img, 0.5).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
@@ -26,7 +27,7 @@ layout(constant_id = 5) const bool kDecimate = false;
 layout(set = 0, binding = 0, r32f) uniform readonly restrict imageBuffer src;  // texel buffers (gpu/kernel.hpp)
 layout(set = 0, binding = 1, r32f) uniform writeonly restrict imageBuffer dst;
 // The taps and the range are texel buffers too: on lavapipe an indexed storage-buffer load costs a
-// per-lane loop even when the index is uniform (with them this pass took twice as long).
+// per-lane loop even when the index is uniform.
 layout(set = 0, binding = 2, r32f) uniform readonly restrict imageBuffer taps;   // w[0 .. radius]
 layout(set = 0, binding = 3, r32f) uniform readonly restrict imageBuffer range;  // {lo, gain}
 layout(push_constant) uniform Push {

@@ -7,10 +7,10 @@
 //   p_d <- (p_d + (tau/theta) grad u_d) / (1 + (tau/theta) |grad u_d|)
 // Reads u at the pixel and its right and lower neighbours; writes p at the pixel only.
 // Layout: u = (u1, u2), p = (p11, p12, p21, p22) (see tvl1_primal.comp). Reads through texel buffers
-// (imageBuffer: on lavapipe 3 to 4 times faster than indexed storage-buffer reads; see gpu/kernel.hpp);
+// (imageBuffer: on lavapipe cheaper than indexed storage-buffer reads; gpu/kernel.hpp says why);
 // p is written through a storage buffer (binding 2) bound to the same memory, or to another buffer (the
-// end of a ping-pong of fused steps): a 4-float storage-buffer store costs lavapipe a tenth of this
-// step less than a 4-channel texel store. Each invocation reads and writes only its own p, so the two
+// end of a ping-pong of fused steps): on lavapipe a 4-float storage-buffer store is cheaper than a
+// 4-channel texel store. Each invocation reads and writes only its own p, so the two
 // views of one buffer need no ordering (and are not `restrict`).
 // CPU reference: vision::ref::tvl1_dual (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;

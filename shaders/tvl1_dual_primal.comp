@@ -7,8 +7,8 @@
 // neighbours (div p, tvl1_primal.comp), so each invocation computes those three duals itself
 // (tvl1_dual.comp's forward differences need u at their right and lower neighbours: 7 u loads in
 // all) and keeps only its own. On lavapipe this is 11 loads against 9 for the two plain kernels, but
-// one invocation overhead, one dispatch and one barrier instead of two (each dispatch there costs
-// 50 to 80 us of thread hand-off before any work): what limits the small levels of a video frame.
+// one invocation overhead, one dispatch and one barrier instead of two (each dispatch there pays a
+// thread hand-off before any work): what limits the small levels of a video frame.
 // p_out is a storage buffer (a 4-channel storage-buffer store is cheaper than a texel one on
 // lavapipe, see tvl1_dual.comp); the rest are texel buffers (gpu/kernel.hpp).
 // CPU reference: vision::ref::tvl1_dual then vision::ref::tvl1_primal (double).

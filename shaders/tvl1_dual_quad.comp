@@ -4,9 +4,9 @@
 // The TV-L1 dual step of tvl1_dual.comp (the same values, the same operations per pixel) for levels of
 // even width, four consecutive pixels of a row per invocation, u read through an rgba32f view (one texel
 // = (u1, u2) of two pixels; an even width keeps every row on texel boundaries): 5 texel loads of u for
-// the 4 pixels instead of 12. On lavapipe every load is a gather of its own, and this step took 2.9
-// against 4.0 ms at 1024x436. p is read per pixel and written through a storage buffer, in place or into
-// p_out, as in tvl1_dual.comp. CPU reference: vision::ref::tvl1_dual (double).
+// the 4 pixels instead of 12. On lavapipe every load is a gather of its own, so fewer loads take less
+// time (`mrnav bench flow` times the whole flow). p is read per pixel and written through a storage
+// buffer, in place or into p_out, as in tvl1_dual.comp. CPU reference: vision::ref::tvl1_dual (double).
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
 
 layout(set = 0, binding = 0, rgba32f) uniform readonly restrict imageBuffer u;  // pixel pairs

@@ -11,9 +11,9 @@
 // With specialization constant 3 (kCheck) each subgroup also writes the sum of |u_new - u_old|^2 over its
 // pixels to partials[workgroup index * kSlots + subgroup id], for the stopping rule (tvl1_gate.comp sums
 // them). A constant, not a push-constant flag: on lavapipe a store costs a per-lane loop even in a branch
-// that no lane takes (the flag cost the steps that do not check 20% of their time).
+// that no lane takes, so a flag would slow the steps that do not check.
 // A subgroup reduction needs no barrier: on a CPU device (lavapipe) a barrier or shared memory makes the
-// whole shader run as coroutines, 2.5x slower even on steps that do not check. kSlots = invocations / 4
+// whole shader run as coroutines, slower even on steps that do not check. kSlots = invocations / 4
 // holds every subgroup of size >= 4; slots of absent subgroups stay 0 (zeroed at setup).
 // Only u at this pixel is read and written, so the in-place update is race-free.
 // Layout (packed: on a CPU device every loaded word costs, and fewer streams cost less), texel buffers

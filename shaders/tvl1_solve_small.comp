@@ -8,8 +8,8 @@
 // iterations the sum of squared changes is reduced in shared memory and the loop ends once it is
 // <= threshold (the stopping rule of tvl1_gate.comp, decided here without any dispatch). At the end
 // counters[counter] = iterations run.
-// Why: on coarse levels a dispatch costs more than the work in it (lavapipe: ~25 us per dispatch against
-// a few us of arithmetic for a 40x30 level), so one dispatch per warp beats two per iteration there.
+// Why: on coarse levels a dispatch costs more than the work in it (on lavapipe a dispatch's fixed cost
+// exceeds the arithmetic of a 40x30 level), so one dispatch per warp beats two per iteration there.
 // Layout: u = (u1, u2), p = (p11, p12, p21, p22), terms = (I1wx, I1wy, rho_c, 0).
 // CPU reference: vision::ref::tvl1_primal and tvl1_dual in the loop of vision::ref::tvl1_flow.
 layout(local_size_x_id = 0, local_size_y_id = 1, local_size_z_id = 2) in;
