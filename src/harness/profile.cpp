@@ -71,7 +71,7 @@ void group_lines(match::FlfGrouper& grouper, const daemon::GpuOutput& out, const
   const LinePixels* lp = out.output<LinePixels>();
   lines.clear();
   if (!lp || lp->label.empty()) return;
-  grouper.run(match::FlfPixelView{lp->width, lp->height, lp->label, lp->grad}, params, lines);
+  grouper.run(lp->view(), params, lines);
   std::stable_sort(lines.begin(), lines.end(), [](const match::Line& a, const match::Line& b) { return a.length > b.length; });
   if (int(lines.size()) > keep) lines.resize(size_t(keep));
 }

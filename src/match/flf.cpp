@@ -324,52 +324,88 @@ LineSet detect_lines_cpu(const ImageU8& image, const FlfParams& params, FlfStats
 }
 
 // ---------------------------------------------------------------------------------------------------
-// GPU detector.
+// The per-pixel stage on the GPU.
 
-struct FlfDetector::Impl {
-  gpu::Context& ctx;
-  vision::ImageOps ops;
+struct FlfGpu::Impl {
   gpu::Kernel kernel;
   int max_w, max_h;
-  gpu::StagedBuffer src;          // the 8-bit image in
-  gpu::Buffer grey;
   gpu::StagedBuffer label, grad;  // out
-  gpu::FrameRing ring;
-  int w = 0, h = 0;
+  int w = 0, h = 0;               // the last recorded frame's size
 
   Impl(gpu::Context& c, int mw, int mh)
-      : ctx(c), ops(c),
-        kernel(c, gpu::KernelDesc{.shader = gpu::ShaderId::flf_label, .buffers = 3, .push_bytes = sizeof(FlfPush)}),
-        max_w(mw), max_h(mh),
-        src(c, gpu::round4(size_t(mw) * size_t(mh)), gpu::MemoryUse::Upload), grey(c, vision::float_bytes(mw, mh)),
-        label(c, size_t(mw) * size_t(mh) * 4, gpu::MemoryUse::Readback),
-        grad(c, size_t(mw) * size_t(mh) * 8, gpu::MemoryUse::Readback), ring(c, 1) {}
+      : kernel(c, gpu::KernelDesc{.shader = gpu::ShaderId::flf_label, .buffers = 3, .push_bytes = sizeof(FlfPush)}),
+        max_w(mw), max_h(mh), label(c, size_t(mw) * size_t(mh) * 4, gpu::MemoryUse::Readback),
+        grad(c, size_t(mw) * size_t(mh) * 8, gpu::MemoryUse::Readback) {}
 };
 
-FlfDetector::FlfDetector(gpu::Context& ctx, const FlfParams& params, int max_width, int max_height)
-    : params_(params) {
-  params_.validate();
+FlfGpu::FlfGpu(gpu::Context& ctx, int max_width, int max_height) {
   if (max_width < 1 || max_height < 1 || max_width > 16384 || max_height > 16384)
     throw InputError(fmt::format("FLF detector: image size {}x{} out of range [1, 16384]", max_width, max_height));
   impl_ = std::make_unique<Impl>(ctx, max_width, max_height);
 }
 
-FlfDetector::~FlfDetector() = default;
+FlfGpu::~FlfGpu() = default;
+FlfGpu::FlfGpu(FlfGpu&&) noexcept = default;
+FlfGpu& FlfGpu::operator=(FlfGpu&&) noexcept = default;
 
-FlfPixelView FlfDetector::pixels() const {
+int FlfGpu::max_width() const { return impl_->max_w; }
+int FlfGpu::max_height() const { return impl_->max_h; }
+
+void FlfGpu::record(gpu::CommandList& cmd, const gpu::Buffer& grey, int width, int height, const FlfParams& params) {
+  Impl& m = *impl_;
+  m.w = width, m.h = height;
+  const size_t n = size_t(width) * size_t(height);
+  cmd.dispatch(m.kernel, {grey, m.label.device(), m.grad.device()},
+               gpu::CommandList::cover(m.kernel, uint32_t(width), uint32_t(height)), flf_push(params, width, height));
+  gpu::StagedBuffer::record_readbacks(cmd, {{&m.label, n * 4}, {&m.grad, n * 8}});
+}
+
+FlfPixelView FlfGpu::pixels() const {
   const Impl& m = *impl_;
   const size_t n = size_t(m.w) * size_t(m.h);
   return {m.w, m.h, m.label.view<const uint32_t>().first(n), m.grad.view<const float>().first(2 * n)};
 }
+
+void FlfGpu::read(FlfPixels& out) const {
+  const FlfPixelView v = pixels();
+  out.width = v.width, out.height = v.height;
+  out.label.assign(v.label.begin(), v.label.end());
+  out.grad.assign(v.grad.begin(), v.grad.end());
+}
+
+// ---------------------------------------------------------------------------------------------------
+// GPU detector.
+
+struct FlfDetector::Impl {
+  vision::ImageOps ops;
+  FlfGpu stage;
+  gpu::StagedBuffer src;  // the 8-bit image in
+  gpu::Buffer grey;
+  gpu::FrameRing ring;
+
+  Impl(gpu::Context& c, int mw, int mh)
+      : ops(c), stage(c, mw, mh), src(c, gpu::round4(size_t(mw) * size_t(mh)), gpu::MemoryUse::Upload),
+        grey(c, vision::float_bytes(mw, mh)), ring(c, 1) {}
+};
+
+FlfDetector::FlfDetector(gpu::Context& ctx, const FlfParams& params, int max_width, int max_height)
+    : params_(params) {
+  params_.validate();
+  impl_ = std::make_unique<Impl>(ctx, max_width, max_height);
+}
+
+FlfDetector::~FlfDetector() = default;
+
+FlfPixelView FlfDetector::pixels() const { return impl_->stage.pixels(); }
 
 std::expected<void, std::string> FlfDetector::detect(const ImageU8& image, LineSet& out, FlfStats* stats) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   Impl& m = *impl_;
   const int w = image.width(), h = image.height();
-  if (w < 1 || h < 1 || w > m.max_w || h > m.max_h)
-    return std::unexpected(fmt::format("FLF: image {}x{} exceeds the detector's {}x{}", w, h, m.max_w, m.max_h));
-  m.w = w, m.h = h;
+  if (w < 1 || h < 1 || w > m.stage.max_width() || h > m.stage.max_height())
+    return std::unexpected(fmt::format("FLF: image {}x{} exceeds the detector's {}x{}", w, h, m.stage.max_width(),
+                                       m.stage.max_height()));
   const size_t n = size_t(w) * size_t(h);
   std::memcpy(m.src.host(), image.data(), n);
 
@@ -380,9 +416,7 @@ std::expected<void, std::string> FlfDetector::detect(const ImageU8& image, LineS
   m.ops.to_float(cmd, vision::PixelFormat::Grey, m.src.device(), w, m.grey, w, h);
   // grey written by the conversion, read by the labelling
   cmd.barrier(gpu::Hazard::ComputeToCompute);
-  cmd.dispatch(m.kernel, {m.grey, m.label.device(), m.grad.device()},
-               gpu::CommandList::cover(m.kernel, uint32_t(w), uint32_t(h)), flf_push(params_, w, h));
-  gpu::StagedBuffer::record_readbacks(cmd, {{&m.label, n * 4}, {&m.grad, n * 8}});
+  m.stage.record(cmd, m.grey, w, h, params_);
   if (auto r = m.ring.submit(**slot); !r) return std::unexpected(r.error().what);
   if (auto r = m.ring.wait(**slot); !r) return std::unexpected(r.error().what);
   const auto t1 = Clock::now();

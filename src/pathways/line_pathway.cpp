@@ -89,7 +89,7 @@ class LineMatcher final : public daemon::Matcher, public daemon::Pictured {
     const LinePixels* lp = f.output<LinePixels>();
     if (!lp || lp->label.empty()) return {};
     const int64_t t_lines = parts().begin();
-    grouper_.run(match::FlfPixelView{lp->width, lp->height, lp->label, lp->grad}, flf_, current_);
+    grouper_.run(lp->view(), flf_, current_);
     keep_longest(current_, kMaxCurrentLines);
     parts().end("lines", t_lines);
     if (current_.size() < 4) return {};
@@ -212,7 +212,7 @@ match::LineSet detect_goal_lines(const daemon::DaemonConfig& config, const daemo
   match::LineSet lines;
   const LinePixels* lp = frame.output<LinePixels>();
   if (!lp) return lines;
-  grouper.run(match::FlfPixelView{lp->width, lp->height, lp->label, lp->grad}, flf_params(config), lines);
+  grouper.run(lp->view(), flf_params(config), lines);
   keep_longest(lines, config.matcher.line_max_lines);
   return lines;
 }

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
-#include <cstring>
 #include <optional>
 #include <unordered_map>
 
@@ -11,11 +10,8 @@
 #include <spdlog/spdlog.h>
 
 #include "mrnav/core/error.hpp"
-#include "mrnav/gpu/buffer.hpp"
 #include "mrnav/gpu/commands.hpp"
 #include "mrnav/gpu/context.hpp"
-#include "mrnav/gpu/kernel.hpp"
-#include "mrnav/gpu/staged_buffer.hpp"
 #include "mrnav/pathways/flow_grid.hpp"
 #include "mrnav/pathways/line_pathway.hpp"
 #include "mrnav/pipeline/pictured.hpp"
@@ -54,45 +50,19 @@ match::FlfParams flf_params(const daemon::DaemonConfig& c) {
 // ---------------------------------------------------------------------------------------------------
 // FLF per-pixel stage as a GPU extension.
 
-struct FlfExtension::Buffers {
-  gpu::Kernel kernel;
-  gpu::StagedBuffer label, grad;
-  int width = 0, height = 0;
-};
-
 FlfExtension::FlfExtension(const match::FlfParams& params) : params_(params) { params_.validate(); }
-FlfExtension::~FlfExtension() = default;
 
 void FlfExtension::setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t) {
-  const int w = sizes.at(0).width, h = sizes.at(0).height;
-  const size_t n = size_t(w) * size_t(h);
-  b_ = std::make_unique<Buffers>();
-  b_->kernel = gpu::Kernel(ctx, gpu::KernelDesc{.shader = gpu::ShaderId::flf_label, .buffers = 3,
-                                                .push_bytes = sizeof(match::FlfPush)});
-  b_->label = gpu::StagedBuffer(ctx, n * 4, gpu::MemoryUse::Readback);
-  b_->grad = gpu::StagedBuffer(ctx, n * 8, gpu::MemoryUse::Readback);
-  b_->width = w, b_->height = h;
+  stage_.emplace(ctx, sizes.at(0).width, sizes.at(0).height);
 }
 
 void FlfExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) {
-  Buffers& b = *b_;
-  const size_t n = size_t(b.width) * size_t(b.height);
-  cmd.dispatch(b.kernel, {frame.current->levels[0], b.label.device(), b.grad.device()},
-               gpu::CommandList::cover(b.kernel, uint32_t(b.width), uint32_t(b.height)),
-               match::flf_push(params_, b.width, b.height));
-  gpu::StagedBuffer::record_readbacks(cmd, {{&b.label, n * 4}, {&b.grad, n * 8}});
+  stage_->record(cmd, frame.current->levels[0], stage_->max_width(), stage_->max_height(), params_);
   cmd.mark("flf");
 }
 
 void FlfExtension::collect(const daemon::GpuFrame&, daemon::GpuOutput& out) {
-  const Buffers& b = *b_;
-  const size_t n = size_t(b.width) * size_t(b.height);
-  auto& lp = out.output_of<LinePixels>();
-  lp.width = b.width, lp.height = b.height;
-  lp.label.resize(n);
-  lp.grad.resize(2 * n);
-  std::memcpy(lp.label.data(), b.label.host(), n * 4);
-  std::memcpy(lp.grad.data(), b.grad.host(), n * 8);
+  stage_->read(out.output_of<LinePixels>());
 }
 
 // ---------------------------------------------------------------------------------------------------

@@ -24,6 +24,8 @@
 #include "mrnav/match/lines.hpp"
 
 namespace mrnav::gpu {
+class Buffer;
+class CommandList;
 class Context;
 }
 
@@ -124,7 +126,35 @@ class FlfGrouper {
 // The whole detector on the CPU (ref::flf_pixels + FlfGrouper): the fallback without a GPU.
 LineSet detect_lines_cpu(const ImageU8& image, const FlfParams& params, FlfStats* stats = nullptr);
 
-// The detector with the per-pixel stage on the GPU.
+// The per-pixel stage on the GPU: the flf_label kernel, its label and gradient buffers and their
+// recording, for FlfDetector and for the line pathway's GPU extension (which records it into the
+// frame's command list). The readback goes through staging where device memory is not host-visible.
+//
+// Contract: built at setup for images up to max_width x max_height (throws InputError outside
+// [1, 16384]); record() puts the labelling of a float grey image (row-major, width x height within the
+// maximum, grey levels 0..255; the caller puts the barrier after whatever wrote it) and its readback into
+// a command list; once that list has run, pixels() and read() give the output, until the next record().
+// Borrows the Context, which must outlive it.
+class FlfGpu {
+ public:
+  FlfGpu(gpu::Context& ctx, int max_width, int max_height);
+  ~FlfGpu();
+  FlfGpu(FlfGpu&&) noexcept;
+  FlfGpu& operator=(FlfGpu&&) noexcept;
+
+  int max_width() const;
+  int max_height() const;
+  void record(gpu::CommandList& cmd, const gpu::Buffer& grey, int width, int height, const FlfParams& params);
+  // The last recorded frame's output, in place (no copy) or copied into `out`.
+  FlfPixelView pixels() const;
+  void read(FlfPixels& out) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// The detector with the per-pixel stage on the GPU (FlfGpu).
 //
 // Contract: built at setup for images up to max_width x max_height (it compiles its pipelines and
 // allocates every buffer then); detect() is the per-frame call and never throws. One thread calls it;

@@ -18,6 +18,7 @@
 // Contract: make_pathway() runs at setup (throws InputError naming what is missing); the matchers are
 // called from the matcher thread only (or a simulation runner's), once per frame, and never throw.
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -29,11 +30,6 @@
 #include "mrnav/match/grid_match.hpp"
 #include "mrnav/nav/controller.hpp"
 #include "mrnav/nav/goal.hpp"
-
-namespace mrnav::gpu {
-class Kernel;
-class Buffer;
-}  // namespace mrnav::gpu
 
 namespace mrnav::nav {
 
@@ -64,28 +60,21 @@ match::FlfParams flf_params(const daemon::DaemonConfig& config);
 
 // The FLF per-pixel stage at the working size (match::FlfPixelView's layout): per pixel a label word
 // (bits 0-7 bucket in partition A, 8-15 in B, 0xFF none) and the gradient (gx, gy).
-struct LinePixels final : daemon::ExtensionOutput {
-  int width = 0;
-  int height = 0;
-  std::vector<uint32_t> label;
-  std::vector<float> grad;
-};
+struct LinePixels final : daemon::ExtensionOutput, match::FlfPixels {};
 
 // GPU extension: the FLF per-pixel stage on level 0 of this frame's pyramid, into its LinePixels
 // (GpuOutput::output<LinePixels>()). Marks "flf".
 class FlfExtension final : public daemon::GpuExtension {
  public:
   explicit FlfExtension(const match::FlfParams& params);
-  ~FlfExtension() override;
   const char* name() const override { return "flf"; }
   void setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t slots) override;
   void record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) override;
   void collect(const daemon::GpuFrame& frame, daemon::GpuOutput& out) override;
 
  private:
-  struct Buffers;
   match::FlfParams params_;
-  std::unique_ptr<Buffers> b_;
+  std::optional<match::FlfGpu> stage_;  // made at setup, for level 0's size
 };
 
 // A pathway built for a goal, with handles on its parts for the simulation runner and goal recording.
