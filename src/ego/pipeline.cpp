@@ -92,6 +92,14 @@ void copy_flow_in(gpu::Context& ctx, gpu::Buffer& dst, const ImageF& img, std::v
   gpu::upload(ctx, dst, scratch.data(), scratch.size() * sizeof(float));
 }
 
+// What is wrong with the flow a pair brings (a CPU field or both device buffers), or null.
+const char* flow_inputs_error(const PairExtras& extras) {
+  if (extras.flow && (extras.flow_u || extras.flow_v))
+    return "ego pipeline: a pair's flow is a CPU field or device buffers, not both";
+  if (!extras.flow_u != !extras.flow_v) return "ego pipeline: a pair's device flow needs both its u and v buffers";
+  return nullptr;
+}
+
 }  // namespace
 
 EgoPipeline::EgoPipeline(gpu::Context& ctx, const vision::ImageOps& ops, const CameraFile& camera, Bases bases,
@@ -188,10 +196,7 @@ gpu::Result<bool> EgoPipeline::record_pair(gpu::CommandList& cmd, const PairExtr
   const auto& k = camera_.intrinsics;
   const auto& g = depth_camera_.intrinsics;
   const int stride = params_.depth_stride;
-  if (extras.flow && (extras.flow_u || extras.flow_v))
-    return std::unexpected(gpu::GpuError{"ego pipeline: a pair's flow is a CPU field or device buffers, not both"});
-  if (!extras.flow_u != !extras.flow_v)
-    return std::unexpected(gpu::GpuError{"ego pipeline: a pair's device flow needs both its u and v buffers"});
+  if (const char* e = flow_inputs_error(extras)) return std::unexpected(gpu::GpuError{e});
   if (frames_++ == 0) return false;
   if (!extras.has_flow())
     return std::unexpected(gpu::GpuError{fmt::format("ego pipeline: pair {} has no flow (the GPU solve fits a flow)",
@@ -280,10 +285,7 @@ gpu::Result<std::optional<PairResult>> EgoPipeline::push_pair(const ImageF* fram
   const auto& k = camera_.intrinsics;
   const auto& g = depth_camera_.intrinsics;
   const int stride = params_.depth_stride;
-  if (extras.flow && (extras.flow_u || extras.flow_v))
-    return std::unexpected(gpu::GpuError{"ego pipeline: a pair's flow is a CPU field or device buffers, not both"});
-  if (!extras.flow_u != !extras.flow_v)
-    return std::unexpected(gpu::GpuError{"ego pipeline: a pair's device flow needs both its u and v buffers"});
+  if (const char* e = flow_inputs_error(extras)) return std::unexpected(gpu::GpuError{e});
   PairResult res;
   const int next = frames_ == 0 ? current_ : 1 - current_;
   int64_t t0 = monotonic_ns();
