@@ -21,6 +21,7 @@
 #include "mrnav/gpu/context.hpp"
 #include "mrnav/match/flf.hpp"
 #include "mrnav/pathways/flow_grid.hpp"
+#include "mrnav/pathways/line_pathway.hpp"
 #include "mrnav/harness/mission.hpp"
 #include "mrnav/pathways/pathways.hpp"
 #include "mrnav/sim/renderer.hpp"
@@ -63,17 +64,6 @@ constexpr int64_t kStallLimitNs = 60'000'000'000;      // one frame's GPU work
 void check_size(int w, int h) {
   if (w < 16 || h < 16 || w > 4096 || h > 4096)
     throw InputError(fmt::format("--size {}x{}: width and height must be 16 to 4096", w, h));
-}
-
-// The lines the pathway keeps (as LineMatcher and detect_goal_lines do): FLF grouping, longest first.
-void group_lines(match::FlfGrouper& grouper, const daemon::GpuOutput& out, const match::FlfParams& params, int keep,
-                 match::LineSet& lines) {
-  const LinePixels* lp = out.output<LinePixels>();
-  lines.clear();
-  if (!lp || lp->label.empty()) return;
-  grouper.run(lp->view(), params, lines);
-  std::stable_sort(lines.begin(), lines.end(), [](const match::Line& a, const match::Line& b) { return a.length > b.length; });
-  if (int(lines.size()) > keep) lines.resize(size_t(keep));
 }
 
 ImageU8 to_u8(const ImageF& f) {

@@ -210,11 +210,17 @@ std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& c
 match::LineSet detect_goal_lines(const daemon::DaemonConfig& config, const daemon::GpuOutput& frame) {
   match::FlfGrouper grouper;
   match::LineSet lines;
-  const LinePixels* lp = frame.output<LinePixels>();
-  if (!lp) return lines;
-  grouper.run(lp->view(), flf_params(config), lines);
-  keep_longest(lines, config.matcher.line_max_lines);
+  group_lines(grouper, frame, flf_params(config), config.matcher.line_max_lines, lines);
   return lines;
+}
+
+void group_lines(match::FlfGrouper& grouper, const daemon::GpuOutput& frame, const match::FlfParams& params, int keep,
+                 match::LineSet& lines) {
+  lines.clear();
+  const LinePixels* lp = frame.output<LinePixels>();
+  if (!lp || lp->label.empty()) return;
+  grouper.run(lp->view(), params, lines);
+  keep_longest(lines, keep);
 }
 
 }  // namespace mrnav::nav

@@ -32,6 +32,7 @@
 
 #include "mrnav/pipeline/config.hpp"
 #include "mrnav/pipeline/cpu_stage.hpp"
+#include "mrnav/match/flf.hpp"
 #include "mrnav/match/lines.hpp"
 #include "mrnav/nav/controller.hpp"
 #include "mrnav/nav/goal.hpp"
@@ -58,5 +59,9 @@ std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& c
 // The lines the pathway keeps from a processed frame: FLF grouping of its line pixels, the longest
 // matcher.line_max_lines.
 match::LineSet detect_goal_lines(const daemon::DaemonConfig& config, const daemon::GpuOutput& frame);
+// The same into `lines` with a grouper that keeps its work arrays between calls (the profiler's frame
+// loop): the `keep` longest, none without line pixels.
+void group_lines(match::FlfGrouper& grouper, const daemon::GpuOutput& frame, const match::FlfParams& params, int keep,
+                 match::LineSet& lines);
 
 }  // namespace mrnav::nav
