@@ -67,6 +67,13 @@ class KernelV4l2 final : public V4l2Device {
   int fd_ = -1;
 };
 
+// A copy of a field taken under the fake's lock (the test reads it while the capture thread writes).
+template <class T>
+T locked(std::mutex& mutex, const T& field) {
+  std::lock_guard lock(mutex);
+  return field;
+}
+
 }  // namespace
 
 std::unique_ptr<V4l2Device> make_kernel_v4l2() { return std::make_unique<KernelV4l2>(); }
@@ -274,26 +281,11 @@ void FakeV4l2::fail_next_dqbuf_eagain(int count) {
   eagain_ = count;
 }
 
-int FakeV4l2::opens() const {
-  std::lock_guard lock(mutex_);
-  return opens_;
-}
-bool FakeV4l2::streaming() const {
-  std::lock_guard lock(mutex_);
-  return streaming_;
-}
-uint32_t FakeV4l2::width() const {
-  std::lock_guard lock(mutex_);
-  return width_;
-}
-uint32_t FakeV4l2::height() const {
-  std::lock_guard lock(mutex_);
-  return height_;
-}
-uint32_t FakeV4l2::bytesperline() const {
-  std::lock_guard lock(mutex_);
-  return bytesperline_;
-}
+int FakeV4l2::opens() const { return locked(mutex_, opens_); }
+bool FakeV4l2::streaming() const { return locked(mutex_, streaming_); }
+uint32_t FakeV4l2::width() const { return locked(mutex_, width_); }
+uint32_t FakeV4l2::height() const { return locked(mutex_, height_); }
+uint32_t FakeV4l2::bytesperline() const { return locked(mutex_, bytesperline_); }
 
 // ---------------------------------------------------------------------------------------------------
 // V4l2Source
