@@ -1,5 +1,5 @@
 #pragma once
-// Helpers shared by the ego tests: GPU upload/download, the comparison of reduction sums, the TUM pair.
+// Helpers shared by the ego tests: the comparison of reduction sums, the TUM pair.
 #include <filesystem>
 #include <string>
 
@@ -7,20 +7,10 @@
 
 #include "mrnav/ego/egomotion.hpp"
 #include "mrnav/gpu/buffer.hpp"
+#include "kernel_test.hpp"  // to_gpu, from_gpu
 #include "test_support.hpp"
 
 namespace mrnav::test {
-
-inline gpu::Buffer to_gpu(gpu::Context& ctx, const ImageF& img) {
-  gpu::Buffer b(ctx, std::max<size_t>(img.bytes(), 4));
-  gpu::upload(ctx, b, img.data(), img.bytes());
-  return b;
-}
-inline ImageF from_gpu(gpu::Context& ctx, const gpu::Buffer& b, int w, int h) {
-  ImageF img(w, h);
-  gpu::download(ctx, b, img.data(), img.bytes());
-  return img;
-}
 
 // Reduction sums agree when every slot is within rel of its natural scale: sqrt(H_aa H_bb) for Gram
 // entries, sqrt(H_aa sum r^2) for the right-hand side, the value itself for the scalar sums; histogram

@@ -45,15 +45,15 @@ void KernelTest::TearDown() {
   EXPECT_EQ(ctx().validation_errors(), errors_before_) << "Vulkan validation layer reported errors (see the log above)";
 }
 
-gpu::Buffer KernelTest::to_gpu(const ImageF& img) {
-  gpu::Buffer b(ctx(), std::max<size_t>(img.bytes(), 4));
-  gpu::upload(ctx(), b, img.data(), img.bytes());
+gpu::Buffer to_gpu(gpu::Context& ctx, const ImageF& img) {
+  gpu::Buffer b(ctx, std::max<size_t>(img.bytes(), 4));
+  gpu::upload(ctx, b, img.data(), img.bytes());
   return b;
 }
 
-ImageF KernelTest::from_gpu(const gpu::Buffer& b, int w, int h) {
+ImageF from_gpu(gpu::Context& ctx, const gpu::Buffer& b, int w, int h) {
   ImageF img(w, h);
-  gpu::download(ctx(), b, img.data(), img.bytes());
+  gpu::download(ctx, b, img.data(), img.bytes());
   return img;
 }
 

@@ -24,6 +24,11 @@
 
 namespace mrnav::test {
 
+// An image into a new device buffer of ctx (at least one word), and back (through staging where the
+// context has it).
+gpu::Buffer to_gpu(gpu::Context& ctx, const ImageF& img);
+ImageF from_gpu(gpu::Context& ctx, const gpu::Buffer& b, int w, int h);
+
 // Device: the device's own memory (mapped device buffers where it has unified memory, as lavapipe
 // does). Staged: device buffers unmapped and every transfer through staging, the discrete-GPU path
 // (a second Context made with MRNAV_UNIFIED_MEMORY=0).
@@ -52,8 +57,8 @@ class KernelTest : public ::testing::TestWithParam<KernelCase> {
   uint32_t seed() const { return uint32_t(3 * width() + height()); }
 
   // An image into a new device buffer, and back (through staging where the mode has it).
-  gpu::Buffer to_gpu(const ImageF& img);
-  ImageF from_gpu(const gpu::Buffer& b, int w, int h);
+  gpu::Buffer to_gpu(const ImageF& img) { return test::to_gpu(ctx(), img); }
+  ImageF from_gpu(const gpu::Buffer& b, int w, int h) { return test::from_gpu(ctx(), b, w, h); }
 
   // The kernel's output against its twin's: images_near within tol. Either may be empty (an
   // ASSERT failed inside it).

@@ -24,16 +24,8 @@ class ImageOpsTest : public test::GpuTest {
     static ImageOps* o = new ImageOps(ctx());
     return *o;
   }
-  Buffer to_gpu(const ImageF& img) {
-    Buffer b(ctx(), std::max<size_t>(img.bytes(), 4));
-    gpu::upload(ctx(), b, img.data(), img.bytes());
-    return b;
-  }
-  ImageF from_gpu(const Buffer& b, int w, int h) {
-    ImageF img(w, h);
-    gpu::download(ctx(), b, img.data(), img.bytes());
-    return img;
-  }
+  Buffer to_gpu(const ImageF& img) { return test::to_gpu(ctx(), img); }
+  ImageF from_gpu(const Buffer& b, int w, int h) { return test::from_gpu(ctx(), b, w, h); }
 };
 using ImageOps = ImageOpsTest;
 

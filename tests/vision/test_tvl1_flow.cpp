@@ -11,6 +11,7 @@
 #include "mrnav/vision/flow_peers.hpp"
 #include "mrnav/vision/tvl1.hpp"
 #include "mrnav/vision/tvl1_ref.hpp"
+#include "kernel_test.hpp"
 #include "test_support.hpp"
 
 using namespace mrnav;
@@ -51,16 +52,8 @@ class Tvl1Flow : public test::GpuTest {
     gpu::download(ctx(), f.v(), out.v.data(), out.v.bytes());
     return out;
   }
-  Buffer to_gpu(const ImageF& img) {
-    Buffer b(ctx(), img.bytes());
-    gpu::upload(ctx(), b, img.data(), img.bytes());
-    return b;
-  }
-  ImageF from_gpu(const Buffer& b, int w, int h) {
-    ImageF img(w, h);
-    gpu::download(ctx(), b, img.data(), img.bytes());
-    return img;
-  }
+  Buffer to_gpu(const ImageF& img) { return test::to_gpu(ctx(), img); }
+  ImageF from_gpu(const Buffer& b, int w, int h) { return test::from_gpu(ctx(), b, w, h); }
   void check_pyramid(double zoom);
   // A real pair at a small size: Grove3 area-resized.
   std::pair<ImageU8, ImageU8> small_grove(int w, int h) {
