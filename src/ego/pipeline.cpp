@@ -93,10 +93,9 @@ void copy_flow_in(gpu::Context& ctx, gpu::Buffer& dst, const ImageF& img, std::v
 }
 
 // What is wrong with the flow a pair brings (a CPU field or both device buffers), or null.
-const char* flow_inputs_error(const PairExtras& extras) {
-  if (extras.flow && (extras.flow_u || extras.flow_v))
-    return "ego pipeline: a pair's flow is a CPU field or device buffers, not both";
-  if (!extras.flow_u != !extras.flow_v) return "ego pipeline: a pair's device flow needs both its u and v buffers";
+const char* flow_inputs_error(const PairExtras& e) {
+  if (e.flow && (e.flow_u || e.flow_v)) return "ego pipeline: a pair's flow is a CPU field or device buffers, not both";
+  if (!e.flow_u != !e.flow_v) return "ego pipeline: a pair's device flow needs both its u and v buffers";
   return nullptr;
 }
 

@@ -345,8 +345,6 @@ FlfGpu::FlfGpu(gpu::Context& ctx, int max_width, int max_height) {
 }
 
 FlfGpu::~FlfGpu() = default;
-FlfGpu::FlfGpu(FlfGpu&&) noexcept = default;
-FlfGpu& FlfGpu::operator=(FlfGpu&&) noexcept = default;
 
 int FlfGpu::max_width() const { return impl_->max_w; }
 int FlfGpu::max_height() const { return impl_->max_h; }

@@ -139,8 +139,6 @@ class FlfGpu {
  public:
   FlfGpu(gpu::Context& ctx, int max_width, int max_height);
   ~FlfGpu();
-  FlfGpu(FlfGpu&&) noexcept;
-  FlfGpu& operator=(FlfGpu&&) noexcept;
 
   int max_width() const;
   int max_height() const;
