@@ -3,17 +3,17 @@
 #define VULKAN_HPP_NO_CONSTRUCTORS
 #include <vulkan/vulkan_raii.hpp>
 
-#include <expected>
 #include <string>
+
+#include "mrnav/core/error.hpp"
 
 namespace mrnav::gpu {
 
-struct GpuError {
-  std::string what;  // "<call> failed: <VkResult> at <file>:<line>"
-};
-
+// The frame path's one error type under the names the gpu code uses: a GpuError is a mrnav::Failure
+// ("<call> failed: <VkResult> at <file>:<line>") and a Result<T> a mrnav::Expected<T>.
+using GpuError = Failure;
 template <class T = void>
-using Result = std::expected<T, GpuError>;
+using Result = Expected<T>;
 
 std::string describe_failure(const char* call, VkResult result, const char* file, int line);
 
@@ -24,6 +24,6 @@ std::string describe_failure(const char* call, VkResult result, const char* file
   do {                                                                                                \
     const VkResult mrnav_vk_result_ = (call);                                                         \
     if (mrnav_vk_result_ != VK_SUCCESS)                                                               \
-      return std::unexpected(::mrnav::gpu::GpuError{                                                  \
-          ::mrnav::gpu::describe_failure(#call, mrnav_vk_result_, __FILE__, __LINE__)});              \
+      return ::mrnav::fail(                                                                           \
+          ::mrnav::gpu::describe_failure(#call, mrnav_vk_result_, __FILE__, __LINE__));               \
   } while (0)
