@@ -21,14 +21,13 @@ FrameStep::FrameStep(gpu::Context& ctx, const PyramidShape& shape, const Intrins
       gpu_(ctx, shape, camera, std::move(pathway.gpu)),
       cpu_(or_none(std::move(pathway.matcher)), or_stand_still(std::move(pathway.controller)), clock, profile) {}
 
-std::expected<void, std::string> FrameStep::process(const Frame& frame, GpuOutput& out, const robot::RobotState* robot) {
+Expected<> FrameStep::process(const Frame& frame, GpuOutput& out, const robot::RobotState* robot) {
   return gpu_.process(frame, out, robot);
 }
 
 MotorCommand FrameStep::decide(const GpuOutput& out, const robot::RobotState& robot) { return cpu_.run(out, robot); }
 
-std::expected<MotorCommand, std::string> FrameStep::run(const Frame& frame, GpuOutput& out,
-                                                        const robot::RobotState* robot) {
+Expected<MotorCommand> FrameStep::run(const Frame& frame, GpuOutput& out, const robot::RobotState* robot) {
   if (auto r = process(frame, out, robot); !r) return std::unexpected(std::move(r.error()));
   return decide(out, robot ? *robot : robot::RobotState{});
 }

@@ -88,23 +88,23 @@ bool GpuStage::ensure_input(uint32_t slot, size_t bytes, int width, int height) 
   return true;
 }
 
-std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput& out, const robot::RobotState* robot) {
+Expected<> GpuStage::process(const Frame& frame, GpuOutput& out, const robot::RobotState* robot) {
   if (frame.width <= 0 || frame.height <= 0 || frame.pixels.size() < frame.bytes() ||
       frame.row_bytes < frame.width * vision::bytes_per_pixel(frame.format))
-    return std::unexpected(fmt::format("frame {}: {}x{} with {} bytes per row is not a valid image", frame.stamp.id,
-                                       frame.width, frame.height, frame.row_bytes));
+    return fail("frame {}: {}x{} with {} bytes per row is not a valid image", frame.stamp.id, frame.width, frame.height,
+                frame.row_bytes);
   StageTimes& host = out.host_stages;
   host.clear();
   host.set_enabled(timing_);
   const int64_t t_record = host.begin();  // "record": the slot's begin, the buffers and the commands
   auto begun = ring_.begin();
-  if (!begun) return std::unexpected(begun.error().what);
+  if (!begun) return std::unexpected(begun.error());
   gpu::FrameSlot& slot = **begun;
   try {
     ensure_input(slot.index(), frame.bytes(), frame.width, frame.height);
   } catch (const std::exception& e) {
-    return std::unexpected(fmt::format("frame {}: cannot allocate GPU buffers for {}x{}: {}", frame.stamp.id,
-                                       frame.width, frame.height, e.what()));
+    return fail("frame {}: cannot allocate GPU buffers for {}x{}: {}", frame.stamp.id, frame.width, frame.height,
+                e.what());
   }
   SlotBuffers& sb = slots_[slot.index()];
   gpu::CommandList& cmd = slot.cmd();
@@ -148,11 +148,11 @@ std::expected<void, std::string> GpuStage::process(const Frame& frame, GpuOutput
   }
   mark_owner_[extensions_.size()] = cmd.marks();
   if (timing_) host.add("record", ns_to_ms(monotonic_ns() - t_record) - upload_ms);
-  if (auto r = ring_.submit(slot); !r) return std::unexpected(r.error().what);
+  if (auto r = ring_.submit(slot); !r) return std::unexpected(r.error());
   // A frame is far under a second even on lavapipe; 10 s (the default stall limit) means the device is
   // gone, not busy (a CPU driver on a loaded machine can take seconds for the first frame). The motor
   // thread has stopped the robot long before: its commands went stale.
-  if (auto r = ring_.wait(slot, stall_limit_ns_); !r) return std::unexpected(fmt::format("GPU stalled: {}", r.error().what));
+  if (auto r = ring_.wait(slot, stall_limit_ns_); !r) return fail("GPU stalled: {}", r.error().what);
 
   const int64_t t_collect = host.begin();
   out.stamp = frame.stamp;

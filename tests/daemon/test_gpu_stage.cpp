@@ -41,7 +41,7 @@ TEST_F(GpuStageTest, MatchesTheReferenceAtAwkwardSizesAndFormats) {
       const Frame f = make_frame(w, h, fmt, fmt == vision::PixelFormat::Grey ? 3 : 0, seed++);
       GpuOutput out;
       auto r = stage.process(f, out);
-      ASSERT_TRUE(r) << r.error();
+      ASSERT_TRUE(r) << r.error().what;
       EXPECT_EQ(out.stamp.id, f.stamp.id);
       EXPECT_EQ(out.width, 64);
       const auto gpu = stage.download_pyramid();
@@ -275,7 +275,7 @@ TEST_F(GpuStageTest, FrameStepRunsTheGpuHalfThenTheCpuHalf) {
   f.depth_m = ImageF(8, 6, 2.0f);
   GpuOutput out;
   const auto c = step.run(f, out, nullptr);
-  ASSERT_TRUE(c) << c.error();
+  ASSERT_TRUE(c) << c.error().what;
   EXPECT_EQ(seen->seen, 7u);
   EXPECT_EQ(c->source.id, 7u);
   EXPECT_DOUBLE_EQ(c->v_mps, 0.1);
@@ -296,7 +296,7 @@ TEST_F(GpuStageTest, FrameStepWithoutAMatcherStandsStill) {
   EXPECT_FALSE(step.matches());
   GpuOutput out;
   const auto c = step.run(make_frame(32, 24, vision::PixelFormat::Grey, 0, 3), out, nullptr);
-  ASSERT_TRUE(c) << c.error();
+  ASSERT_TRUE(c) << c.error().what;
   EXPECT_EQ(c->v_mps, 0.0);
   EXPECT_EQ(c->w_radps, 0.0);
   EXPECT_EQ(c->source.id, 3u);

@@ -56,7 +56,7 @@ void drive(gpu::Context& ctx, const sim::Scenario& s, const daemon::DaemonConfig
     odometry.odometry = poses[i];
     odometry.v_mps = i > 0 ? (poses[i].translation() - poses[i - 1].translation()).norm() / 0.1 : 0.0;
     auto e = stage.process(f, out, &odometry);
-    ASSERT_TRUE(e) << e.error();
+    ASSERT_TRUE(e) << e.error().what;
     if (i > 0) each(i, *fg, out, truth, k);
   }
 }

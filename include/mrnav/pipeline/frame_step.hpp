@@ -40,13 +40,11 @@ class FrameStep {
             const Clock& clock, StageProfile* profile = nullptr);
 
   // The GPU half: `frame` into `out` (GpuStage::process). `robot`: the newest odometry, or null.
-  std::expected<void, std::string> process(const Frame& frame, GpuOutput& out,
-                                           const robot::RobotState* robot);
+  Expected<> process(const Frame& frame, GpuOutput& out, const robot::RobotState* robot);
   // The CPU half: the command for a processed frame (CpuStage::run).
   MotorCommand decide(const GpuOutput& out, const robot::RobotState& robot);
   // Both halves, the same odometry for both (null: none; decide() then sees a default RobotState).
-  std::expected<MotorCommand, std::string> run(const Frame& frame, GpuOutput& out,
-                                               const robot::RobotState* robot);
+  Expected<MotorCommand> run(const Frame& frame, GpuOutput& out, const robot::RobotState* robot);
 
   // Whether the pathway came with a matcher (a goal to steer to).
   bool matches() const { return matches_; }

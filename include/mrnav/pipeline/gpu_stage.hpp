@@ -32,6 +32,7 @@
 #include <string>
 #include <vector>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/pipeline/source.hpp"
 #include "mrnav/pipeline/stage_profile.hpp"
@@ -146,8 +147,7 @@ class GpuStage {
   // Runs the frame through the GPU and fills `out`. An error (device lost, GPU stalled, a frame with no
   // pixels) is returned, never thrown. `robot`: the newest odometry, for extensions that use it (the
   // optic-flow pathway's scale); null when there is none.
-  std::expected<void, std::string> process(const Frame& frame, GpuOutput& out,
-                                           const robot::RobotState* robot = nullptr);
+  Expected<> process(const Frame& frame, GpuOutput& out, const robot::RobotState* robot = nullptr);
 
   const PyramidShape& shape() const { return shape_; }
   const std::vector<LevelSize>& sizes() const { return sizes_; }
