@@ -456,20 +456,20 @@ std::vector<double> advice_scales(double max_error, double step) {
   return s;
 }
 
-std::expected<AdviceMatch, std::string> match_advice(const Advice& a, const OccupancyGrid& current,
-                                                     const GridMatchParams& params, std::span<const double> scales) {
+Expected<AdviceMatch> match_advice(const Advice& a, const OccupancyGrid& current, const GridMatchParams& params,
+                                   std::span<const double> scales) {
   std::optional<AdviceMatch> best;
   std::string error = "no scales";
   for (size_t i = 0; i < scales.size(); ++i) {
     const GridMatcher m(advice_grid(a, current.geo, scales[i]), params);
     auto r = m.match(current);
     if (!r) {
-      error = r.error();
+      error = r.error().what;
       continue;
     }
     if (!best || r->score > best->match.score) best = AdviceMatch{std::move(*r), scales[i], i};
   }
-  if (!best) return std::unexpected(error);
+  if (!best) return fail(error);
   return *best;
 }
 

@@ -362,19 +362,19 @@ FlfPixelView FlfDetector::pixels() const {
   return {m.w, m.h, m.label.view<const uint32_t>().first(n), m.grad.view<const float>().first(2 * n)};
 }
 
-std::expected<void, std::string> FlfDetector::detect(const ImageU8& image, LineSet& out, FlfStats* stats) {
+Expected<> FlfDetector::detect(const ImageU8& image, LineSet& out, FlfStats* stats) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   Impl& m = *impl_;
   const int w = image.width(), h = image.height();
   if (w < 1 || h < 1 || w > m.max_w || h > m.max_h)
-    return std::unexpected(fmt::format("FLF: image {}x{} exceeds the detector's {}x{}", w, h, m.max_w, m.max_h));
+    return fail("FLF: image {}x{} exceeds the detector's {}x{}", w, h, m.max_w, m.max_h);
   m.w = w, m.h = h;
   const size_t n = size_t(w) * size_t(h);
   std::memcpy(m.src.host(), image.data(), n);
 
   auto slot = m.ring.begin();
-  if (!slot) return std::unexpected(slot.error().what);
+  if (!slot) return std::unexpected(slot.error());
   gpu::CommandList& cmd = (*slot)->cmd();
   gpu::StagedBuffer::record_uploads(cmd, {{&m.src, gpu::round4(n)}});
   m.ops.to_float(cmd, vision::PixelFormat::Grey, m.src.device(), w, m.grey, w, h);
@@ -383,8 +383,8 @@ std::expected<void, std::string> FlfDetector::detect(const ImageU8& image, LineS
   cmd.dispatch(m.kernel, {m.grey, m.label.device(), m.grad.device()},
                gpu::CommandList::cover(m.kernel, uint32_t(w), uint32_t(h)), flf_push(params_, w, h));
   gpu::StagedBuffer::record_readbacks(cmd, {{&m.label, n * 4}, {&m.grad, n * 8}});
-  if (auto r = m.ring.submit(**slot); !r) return std::unexpected(r.error().what);
-  if (auto r = m.ring.wait(**slot); !r) return std::unexpected(r.error().what);
+  if (auto r = m.ring.submit(**slot); !r) return std::unexpected(r.error());
+  if (auto r = m.ring.wait(**slot); !r) return std::unexpected(r.error());
   const auto t1 = Clock::now();
   grouper_.run(pixels(), params_, out, stats);
   const auto t2 = Clock::now();

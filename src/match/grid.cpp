@@ -151,8 +151,8 @@ void GridBuilder::compute_visibility(OccupancyGrid& grid) const {
     }
 }
 
-std::expected<OccupancyGrid, std::string> GridBuilder::from_depth(const ImageF& depth) const {
-  if (std::string e = check_depth(depth); !e.empty()) return std::unexpected(e);
+Expected<OccupancyGrid> GridBuilder::from_depth(const ImageF& depth) const {
+  if (std::string e = check_depth(depth); !e.empty()) return fail(e);
   OccupancyGrid grid(geo_);
   const GridGeometry& g = grid.geo;
   Image<int32_t> count(g.nx, g.ny, 0);
@@ -172,8 +172,8 @@ std::expected<OccupancyGrid, std::string> GridBuilder::from_depth(const ImageF& 
   return grid;
 }
 
-std::expected<std::vector<float>, std::string> GridBuilder::column_depth(const ImageF& depth) const {
-  if (std::string e = check_depth(depth); !e.empty()) return std::unexpected(e);
+Expected<std::vector<float>> GridBuilder::column_depth(const ImageF& depth) const {
+  if (std::string e = check_depth(depth); !e.empty()) return fail(e);
   std::vector<float> out(size_t(depth.width()), 0.0f);
   const float r2 = float(params_.max_range * params_.max_range);
   for (int v = 0; v < depth.height(); ++v)
@@ -191,9 +191,9 @@ std::expected<std::vector<float>, std::string> GridBuilder::column_depth(const I
   return out;
 }
 
-std::expected<OccupancyGrid, std::string> GridBuilder::from_columns(std::span<const float> column_depth) const {
+Expected<OccupancyGrid> GridBuilder::from_columns(std::span<const float> column_depth) const {
   if (column_depth.size() != size_t(k_.width))
-    return std::unexpected(fmt::format("grid: {} column depths for an image {} columns wide", column_depth.size(), k_.width));
+    return fail("grid: {} column depths for an image {} columns wide", column_depth.size(), k_.width);
   OccupancyGrid grid(geo_);
   const GridGeometry& g = grid.geo;
   for (size_t u = 0; u < column_depth.size(); ++u) {
@@ -210,8 +210,8 @@ std::expected<OccupancyGrid, std::string> GridBuilder::from_columns(std::span<co
 
 namespace {
 template <class T>
-T or_throw(std::expected<T, std::string> r) {
-  if (!r) throw InputError(r.error());
+T or_throw(Expected<T> r) {
+  if (!r) throw InputError(r.error().what);
   return std::move(*r);
 }
 }  // namespace

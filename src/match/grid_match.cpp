@@ -286,13 +286,13 @@ GridMatcher::Peak GridMatcher::search(const std::vector<Rotated>& rots, const Ex
   return best;
 }
 
-std::expected<GridMatch, std::string> GridMatcher::match(const OccupancyGrid& current) const {
+Expected<GridMatch> GridMatcher::match(const OccupancyGrid& current) const {
   return match(current, Pose2{});
 }
 
-std::expected<GridMatch, std::string> GridMatcher::match(const OccupancyGrid& current, const Pose2& prior) const {
+Expected<GridMatch> GridMatcher::match(const OccupancyGrid& current, const Pose2& prior) const {
   std::vector<Eigen::Vector2d> pts = current.occupied_points();
-  if (pts.empty()) return std::unexpected(std::string("grid match: the current grid has no occupied cells"));
+  if (pts.empty()) return fail("grid match: the current grid has no occupied cells");
   const double cell = geo_.cell;
   double d_max = cell;
   for (const auto& p : pts) d_max = std::max(d_max, p.norm());

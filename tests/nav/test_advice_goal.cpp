@@ -77,7 +77,7 @@ TEST(AdviceMatch, JitteredRescaledIncompleteSketchMatchesRenderedViews) {
       renderer.render(sim::camera_pose(pose, s.camera.mount), 1, false, f);
       const match::OccupancyGrid current = match::grid_from_depth(f.depth, k, s.camera.mount, grid_params(c));
       const auto m = match::match_advice(a, current, mp, scales);
-      ASSERT_TRUE(m) << m.error();
+      ASSERT_TRUE(m) << m.error().what;
       const Pose2 truth = pose.inverse() * s.robot.goal;
       // Within about the sketch's own error (objects up to 0.2 m off, the scale in 2.5% steps): at 0.2 m
       // one of these six views failed, 0.24 m off.

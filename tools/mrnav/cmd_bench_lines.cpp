@@ -105,9 +105,9 @@ std::vector<MatcherRow> bench_matchers(int repeat) {
     match::GridMatchParams mp;
     mp.brute_force = brute;
     const match::GridMatcher matcher(goal, mp);
-    std::expected<match::GridMatch, std::string> m;
+    Expected<match::GridMatch> m;
     const double ms = median_ms(brute ? 1 : repeat, [&] { m = matcher.match(cur); });
-    if (!m) throw Error("grid bench: " + m.error());
+    if (!m) throw Error("grid bench: " + m.error().what);
     const Pose2& p = m->goal_in_current;
     rows.push_back({brute ? "grid correlation, brute force" : "grid correlation, branch and bound",
                     fmt::format("{}x{} grid, {} points", goal.geo.nx, goal.geo.ny, m->points), ms,
@@ -248,7 +248,7 @@ Runner setup(CLI::App& cmd) {
         Row r{name, fmt::format("FLF ({})", ctx->device_type() == "cpu" ? "lavapipe" : "GPU")};
         std::string err;
         r.ms = median_ms(o->repeat, [&] {
-          if (auto res = flf->detect(img, lines); !res) err = res.error();
+          if (auto res = flf->detect(img, lines); !res) err = res.error().what;
         });
         if (!err.empty()) throw Error("FLF detector: " + err);
         r.lines = lines.size(), r.recall = match::recall(truth, lines);

@@ -56,7 +56,7 @@ Runner setup(CLI::App& cmd) {
       device = ctx.device_name();
       match::FlfDetector det(ctx, o->flf, img.width(), img.height());
       const int64_t t0 = monotonic_ns();
-      if (auto r = det.detect(img, lines, &st); !r) throw Error(r.error());
+      if (auto r = det.detect(img, lines, &st); !r) throw Error(r.error().what);
       ms = double(monotonic_ns() - t0) * 1e-6;
     }
     std::optional<match::Recall> rec;

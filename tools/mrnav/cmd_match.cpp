@@ -134,7 +134,7 @@ Runner setup(CLI::App& cmd) {
       const int64_t t0 = monotonic_ns();
       const auto m = matcher.match(cur.grid);
       const double ms = double(monotonic_ns() - t0) * 1e-6;
-      if (!m) throw Error(m.error());
+      if (!m) throw Error(m.error().what);
       const Pose2& p = m->goal_in_current;
       j["ms"] = ms;
       j["goal_in_current"] = {{"x", p.x}, {"y", p.y}, {"theta_deg", rad2deg(p.theta)}};
@@ -177,7 +177,7 @@ Runner setup(CLI::App& cmd) {
         } else {
           if (!ctx) ctx = std::make_unique<gpu::Context>(gpu::ContextOptions{.quiet = true});
           match::FlfDetector det(*ctx, {}, in->image.width(), in->image.height());
-          if (auto r = det.detect(in->image, in->lines); !r) throw Error(r.error());
+          if (auto r = det.detect(in->image, in->lines); !r) throw Error(r.error().what);
         }
         // The detector lists lines longest first; the rest of an image's lines are mostly texture.
         if (in->lines.size() > size_t(o->max_lines)) in->lines.resize(size_t(o->max_lines));

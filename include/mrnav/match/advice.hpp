@@ -127,9 +127,8 @@ struct AdviceMatch {
 };
 // The best match of the current grid over the scales (by score), each scale's grid matched with
 // `params` (sigma_m: use kAdviceSigmaM). Error when no scale gives a match.
-std::expected<AdviceMatch, std::string> match_advice(const Advice& advice, const OccupancyGrid& current,
-                                                     const GridMatchParams& params,
-                                                     std::span<const double> scales);
+Expected<AdviceMatch> match_advice(const Advice& advice, const OccupancyGrid& current, const GridMatchParams& params,
+                                   std::span<const double> scales);
 // A least-squares fit of the advice's outlines to what the robot has seen: points (the occupied cells
 // of its grids, gathered over the last metres of the approach in one frame F, e.g. odometry) against
 // the outlines at pose `goal` in F and scale `scale` about the goal. Gauss-Newton on the point-to-

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/core/image.hpp"
 #include "mrnav/match/lines.hpp"
 
@@ -139,7 +140,7 @@ class FlfDetector {
   const FlfParams& params() const { return params_; }
   // Upload, per-pixel stage on the GPU, wait, group and fit. Fails on an image larger than the
   // maximum or a device error.
-  std::expected<void, std::string> detect(const ImageU8& image, LineSet& out, FlfStats* stats = nullptr);
+  Expected<> detect(const ImageU8& image, LineSet& out, FlfStats* stats = nullptr);
   // The last frame's per-pixel output (valid until the next detect()).
   FlfPixelView pixels() const;
   // Wall time of the last detect() split into GPU (upload to readback) and CPU grouping, milliseconds.

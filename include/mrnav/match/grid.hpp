@@ -16,6 +16,7 @@
 
 #include <Eigen/Core>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/core/image.hpp"
 
@@ -84,9 +85,9 @@ class GridBuilder {
  public:
   GridBuilder(const Intrinsics& k, const CameraMount& mount, const GridParams& params);
 
-  std::expected<OccupancyGrid, std::string> from_depth(const ImageF& depth) const;
-  std::expected<OccupancyGrid, std::string> from_columns(std::span<const float> column_depth) const;
-  std::expected<std::vector<float>, std::string> column_depth(const ImageF& depth) const;
+  Expected<OccupancyGrid> from_depth(const ImageF& depth) const;
+  Expected<OccupancyGrid> from_columns(std::span<const float> column_depth) const;
+  Expected<std::vector<float>> column_depth(const ImageF& depth) const;
   // Recomputes grid.seen from grid.occupied: cells inside the horizontal field of view, within
   // max_range, where the vertical field of view covers the band, and not behind an occupied cell
   // seen from the camera. The from_* calls end with it.

@@ -24,6 +24,7 @@
 
 #include <Eigen/Core>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/match/grid.hpp"
 
@@ -86,12 +87,12 @@ class GridMatcher {
  public:
   GridMatcher(const OccupancyGrid& goal, const GridMatchParams& params);
 
-  std::expected<GridMatch, std::string> match(const OccupancyGrid& current) const;
+  Expected<GridMatch> match(const OccupancyGrid& current) const;
   // The same with the search centred on a prediction of T_GC (a tracked goal, odometry): the current
   // points are mapped by `prior` first, so the windows are +-max_translation and +-max_rotation around
   // it. Every pose of the result is the full transform (the search's correction composed with the
   // prior); rotation_index and tx_cells / ty_cells are the correction's lattice position.
-  std::expected<GridMatch, std::string> match(const OccupancyGrid& current, const Pose2& prior_current_in_goal) const;
+  Expected<GridMatch> match(const OccupancyGrid& current, const Pose2& prior_current_in_goal) const;
 
   const GridMatchParams& params() const { return params_; }
   const GridGeometry& goal_geometry() const { return geo_; }
