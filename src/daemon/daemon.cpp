@@ -89,7 +89,7 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock, Pathway pathway)
   auto stream = robot::open_stream(config_.robot.port, config_.robot.baud);
   spdlog::info("robot: connecting on {}", stream->name());
   robot_ = std::make_unique<robot::Pioneer>(std::move(stream), popt);
-  if (auto failure = robot_->connect(clock_)) throw Error(fmt::format("robot: {}", *failure));
+  if (auto connected = robot_->connect(clock_); !connected) throw Error(fmt::format("robot: {}", connected.error()));
   const auto& st = robot_->state();
   spdlog::info("robot: open, battery {:.1f} V, motors {}, odometry ({:.3f}, {:.3f}, {:.1f} deg)", st.battery_v,
                st.motors_enabled ? "enabled" : "disabled", st.odometry.x, st.odometry.y, rad2deg(st.odometry.theta));

@@ -67,15 +67,15 @@ void unpack_vel2(int value, int& left_units, int& right_units) {
   right_units = static_cast<int8_t>(u & 0xFF);
 }
 
-std::expected<Command, std::string> parse_command(const Packet& p) {
+Expected<Command> parse_command(const Packet& p) {
   const auto body = p.body();
-  if (body.empty()) return std::unexpected("empty packet");
+  if (body.empty()) return fail("empty packet");
   Command c;
   c.number = body[0];
   if (body.size() == 1) return c;
   const uint8_t type = body[1];
   if (type == kArgInt || type == kArgNInt) {
-    if (body.size() != 4) return std::unexpected(fmt::format("command {}: integer argument needs 2 bytes, got {}", c.number, body.size() - 2));
+    if (body.size() != 4) return fail("command {}: integer argument needs 2 bytes, got {}", c.number, body.size() - 2);
     const int mag = body[2] | (body[3] << 8);
     c.arg = Command::Arg::Int;
     c.value = type == kArgInt ? mag : -mag;
@@ -83,12 +83,12 @@ std::expected<Command, std::string> parse_command(const Packet& p) {
   }
   if (type == kArgStr) {
     if (body.size() < 3 || body.size() != size_t(body[2]) + 3)
-      return std::unexpected(fmt::format("command {}: string argument length does not match the packet", c.number));
+      return fail("command {}: string argument length does not match the packet", c.number);
     c.arg = Command::Arg::Str;
     c.text.assign(reinterpret_cast<const char*>(body.data() + 3), body[2]);
     return c;
   }
-  return std::unexpected(fmt::format("command {}: unknown argument type 0x{:02X}", c.number, type));
+  return fail("command {}: unknown argument type 0x{:02X}", c.number, type);
 }
 
 void PacketReader::feed(std::span<const uint8_t> bytes) {
@@ -193,11 +193,11 @@ void put16(std::vector<uint8_t>& b, uint16_t v) {
 }
 }  // namespace
 
-std::expected<Sip, std::string> parse_sip(const Packet& p, Sip& s) {
+Expected<Sip> parse_sip(const Packet& p, Sip& s) {
   if (p.type() != kSipStopped && p.type() != kSipMoving)
-    return std::unexpected(fmt::format("packet type 0x{:02X} is not a standard SIP", p.type()));
+    return fail("packet type 0x{:02X} is not a standard SIP", p.type());
   Cursor c{p.payload()};
-  if (!c.has(19)) return std::unexpected(fmt::format("SIP too short: {} payload bytes, need 19", c.d.size()));
+  if (!c.has(19)) return fail("SIP too short: {} payload bytes, need 19", c.d.size());
   s.moving = p.type() == kSipMoving;
   s.xpos = c.u16() & 0x7FFF;
   s.ypos = c.u16() & 0x7FFF;
@@ -211,7 +211,7 @@ std::expected<Sip, std::string> parse_sip(const Packet& p, Sip& s) {
   s.flags = c.u16();
   s.compass = c.u8();
   const uint8_t n = c.u8();
-  if (!c.has(size_t(n) * 3)) return std::unexpected(fmt::format("SIP too short for its {} sonar readings", n));
+  if (!c.has(size_t(n) * 3)) return fail("SIP too short for its {} sonar readings", n);
   s.sonars.clear();
   for (uint8_t i = 0; i < n; ++i) {
     const uint8_t num = c.u8();

@@ -122,13 +122,13 @@ ConnectState Pioneer::step_connect(int64_t now_ns) {
   return connect_state_;
 }
 
-std::optional<std::string> Pioneer::connect(const Clock& clock) {
+Expected<> Pioneer::connect(const Clock& clock) {
   start_connect(clock.now_ns());
   for (;;) {
     const int64_t now = clock.now_ns();
     const ConnectState s = step_connect(now);
-    if (s == ConnectState::Connected) return std::nullopt;
-    if (s == ConnectState::Failed) return failure_;
+    if (s == ConnectState::Connected) return {};
+    if (s == ConnectState::Failed) return mrnav::fail(failure_);
     const int64_t wait_ms = std::clamp<int64_t>((deadline_ns_ - now) / kMs + 1, 1, 50);
     stream_->wait_readable(static_cast<int>(wait_ms));
   }

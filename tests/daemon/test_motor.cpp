@@ -663,7 +663,7 @@ TEST(MotorThread, PipelineStoppedMidRunStopsTheRobotWithin250ms) {
   test::FakePioneer fake(robot::open_pty(), {});
   robot::Pioneer pioneer(robot::open_serial(fake.slave_path(), 9600), robot::PioneerOptions{});
   MonotonicClock clock;
-  ASSERT_FALSE(pioneer.connect(clock));
+  ASSERT_TRUE(pioneer.connect(clock));
   Latest<MotorCommand> commands;
   Latest<robot::RobotState> odometry;
   Waker waker;
@@ -700,7 +700,7 @@ TEST(MotorThread, BlockedStderrAndBusyStatisticsDoNotDelayTheStop) {
   test::FakePioneer fake(robot::open_pty(), {});
   robot::Pioneer pioneer(robot::open_serial(fake.slave_path(), 9600), robot::PioneerOptions{});
   MonotonicClock clock;
-  ASSERT_FALSE(pioneer.connect(clock));  // (it logs: before stderr is blocked)
+  ASSERT_TRUE(pioneer.connect(clock));  // (it logs: before stderr is blocked)
 
   // mrnavd's logger (stderr), restored at the end.
   const auto previous_logger = spdlog::default_logger();

@@ -257,7 +257,7 @@ TEST(Mrnavd, StopRobotHelperStopsARobotLeftDriving) {
     // A session that drives at 0.3 m/s and dies without a stop.
     robot::Pioneer killed(robot::open_serial(robot.slave_path(), 9600), robot::PioneerOptions{});
     MonotonicClock clock;
-    ASSERT_FALSE(killed.connect(clock));
+    ASSERT_TRUE(killed.connect(clock));
     ASSERT_TRUE(killed.send_velocity(0.3, 0.0, clock.now_ns()));
     for (int i = 0; i < 50 && robot.v_mm_s() != 300; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }

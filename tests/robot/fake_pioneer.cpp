@@ -82,7 +82,7 @@ void FakePioneer::send_sip(int64_t now) {
 void FakePioneer::handle(const Packet& p, int64_t now) {
   auto c = parse_command(p);
   if (!c) {
-    parse_errors_.push_back(c.error());
+    parse_errors_.push_back(c.error().what);
     return;
   }
   received_.push_back({now, *c});

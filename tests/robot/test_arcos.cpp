@@ -41,7 +41,7 @@ TEST(Arcos, RealSipVectorDecodes) {
   EXPECT_EQ((raw[34] << 8) | raw[35], 0x11B4);
   Sip sip;
   auto s = parse_sip(*p, sip);
-  ASSERT_TRUE(s) << s.error();
+  ASSERT_TRUE(s) << s.error().what;
   EXPECT_FALSE(sip.moving);
   EXPECT_EQ(sip.xpos, 0);
   EXPECT_EQ(sip.battery, 0x90);  // 14.4 V

@@ -242,8 +242,8 @@ TEST(PioneerOverPty, ConnectsDrivesAndReadsOdometry) {
   test::FakePioneer robot(open_pty(), {});
   Pioneer p(open_serial(robot.slave_path(), 9600), PioneerOptions{});
   MonotonicClock clock;
-  auto failure = p.connect(clock);
-  ASSERT_FALSE(failure) << *failure;
+  auto connected = p.connect(clock);
+  ASSERT_TRUE(connected) << connected.error().what;
   EXPECT_EQ(robot.opens(), 1);
   ASSERT_TRUE(p.send_velocity(0.25, 0.0, clock.now_ns()));
   const int64_t t0 = clock.now_ns();
@@ -264,8 +264,8 @@ TEST(PioneerOverPty, RecoversARobotLeftOpen) {
   test::FakePioneer robot(open_pty(), o);
   Pioneer p(open_serial(robot.slave_path(), 9600), PioneerOptions{});
   MonotonicClock clock;
-  auto failure = p.connect(clock);
-  ASSERT_FALSE(failure) << *failure;
+  auto connected = p.connect(clock);
+  ASSERT_TRUE(connected) << connected.error().what;
   EXPECT_EQ(p.counters().still_open_recoveries, 1u);
   EXPECT_EQ(robot.closes(), 1);
   EXPECT_EQ(robot.opens(), 1);
@@ -280,8 +280,8 @@ TEST(PioneerOverPty, SlowRobotAnswersAfterRetries) {
   po.bauds = {9600, 38400};  // cycles the (meaningless on a pty) line speed on each silence
   Pioneer p(open_serial(robot.slave_path(), 9600), po);
   MonotonicClock clock;
-  auto failure = p.connect(clock);
-  ASSERT_FALSE(failure) << *failure;
+  auto connected = p.connect(clock);
+  ASSERT_TRUE(connected) << connected.error().what;
   EXPECT_EQ(p.counters().sync_timeouts, 2u);
 }
 

@@ -58,7 +58,7 @@ struct Bench {
       if (p->type() == arcos::kSipStopped || p->type() == arcos::kSipMoving) {
         arcos::Sip s;
         auto r = arcos::parse_sip(*p, s);
-        ASSERT_TRUE(r) << r.error();
+        ASSERT_TRUE(r) << r.error().what;
         odometry.update(s, params);
         sips.push_back(s);
         sip_times.push_back(t);

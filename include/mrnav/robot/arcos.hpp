@@ -15,6 +15,8 @@
 #include <string_view>
 #include <vector>
 
+#include "mrnav/core/error.hpp"
+
 namespace mrnav::robot::arcos {
 
 inline constexpr uint8_t kHeader0 = 0xFA;
@@ -106,7 +108,7 @@ struct Command {
   std::string text;  // ARGSTR only
 };
 // Errors: "argument type 0x44 unknown", "ARGINT needs 2 bytes, got 1", ...
-std::expected<Command, std::string> parse_command(const Packet& p);
+Expected<Command> parse_command(const Packet& p);
 // VEL2 unpacking of a parsed command's value into (left, right) units.
 void unpack_vel2(int value, int& left_units, int& right_units);
 
@@ -180,7 +182,7 @@ struct Sip {
   bool motors_enabled() const { return flags & 1; }
 };
 // Errors name the field that did not fit: "SIP too short for SONAR readings (n=5)".
-std::expected<Sip, std::string> parse_sip(const Packet& p, Sip& out);
+Expected<Sip> parse_sip(const Packet& p, Sip& out);
 Packet build_sip(const Sip& sip);
 
 // Conversion factors by robot subclass (ARIA params/*.p; docs/robot-io.md section 1.7).

@@ -24,6 +24,7 @@
 #include <utility>
 #include <vector>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/core/time.hpp"
 #include "mrnav/robot/arcos.hpp"
@@ -99,8 +100,8 @@ class Pioneer {
   void start_connect(int64_t now_ns);
   ConnectState step_connect(int64_t now_ns);
   // Handshake in one call on a real clock: steps and waits on the stream (at most the sum of the
-  // per-step timeouts). Returns the failure reason.
-  std::optional<std::string> connect(const Clock& clock);
+  // per-step timeouts). Fails with the reason (failure()).
+  Expected<> connect(const Clock& clock);
   ConnectState connect_state() const { return connect_state_; }
   const std::string& failure() const { return failure_; }
 
