@@ -2,6 +2,8 @@ mrnav_add_test(test_daemon_units
   SOURCES test_handoff.cpp test_config.cpp test_motor.cpp test_sources.cpp test_stats.cpp
   LIBS mrnav_pipeline mrnav_fake_pioneer LABELS daemon)
 mrnav_add_test(test_gpu_stage SOURCES test_gpu_stage.cpp LIBS mrnav_pipeline LABELS daemon shader)
+# The frame path's one error type: every stage's failure, GPU to robot packets, as mrnav::Expected.
+mrnav_add_test(test_frame_errors SOURCES test_frame_errors.cpp LIBS mrnav_pipeline LABELS daemon)
 
 # The Kinect source under Debian's fakenect: the probe runs in a child process with fakenect's
 # libfreenect in place of the real one.
