@@ -396,27 +396,26 @@ FlfDetector::~FlfDetector() = default;
 
 FlfPixelView FlfDetector::pixels() const { return impl_->stage.pixels(); }
 
-std::expected<void, std::string> FlfDetector::detect(const ImageU8& image, LineSet& out, FlfStats* stats) {
+Expected<> FlfDetector::detect(const ImageU8& image, LineSet& out, FlfStats* stats) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   Impl& m = *impl_;
   const int w = image.width(), h = image.height();
   if (w < 1 || h < 1 || w > m.stage.max_width() || h > m.stage.max_height())
-    return std::unexpected(fmt::format("FLF: image {}x{} exceeds the detector's {}x{}", w, h, m.stage.max_width(),
-                                       m.stage.max_height()));
+    return fail("FLF: image {}x{} exceeds the detector's {}x{}", w, h, m.stage.max_width(), m.stage.max_height());
   const size_t n = size_t(w) * size_t(h);
   std::memcpy(m.src.host(), image.data(), n);
 
   auto slot = m.ring.begin();
-  if (!slot) return std::unexpected(slot.error().what);
+  if (!slot) return std::unexpected(slot.error());
   gpu::CommandList& cmd = (*slot)->cmd();
   gpu::StagedBuffer::record_uploads(cmd, {{&m.src, gpu::round4(n)}});
   m.ops.to_float(cmd, vision::PixelFormat::Grey, m.src.device(), w, m.grey, w, h);
   // grey written by the conversion, read by the labelling
   cmd.barrier(gpu::Hazard::ComputeToCompute);
   m.stage.record(cmd, m.grey, w, h, params_);
-  if (auto r = m.ring.submit(**slot); !r) return std::unexpected(r.error().what);
-  if (auto r = m.ring.wait(**slot); !r) return std::unexpected(r.error().what);
+  if (auto r = m.ring.submit(**slot); !r) return std::unexpected(r.error());
+  if (auto r = m.ring.wait(**slot); !r) return std::unexpected(r.error());
   const auto t1 = Clock::now();
   grouper_.run(pixels(), params_, out, stats);
   const auto t2 = Clock::now();
