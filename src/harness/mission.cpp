@@ -32,7 +32,20 @@
 #include "mrnav/sim/scene.hpp"
 #include "mrnav/sim/sim_pioneer.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
+
+using nav::ControllerStatus;
+using nav::GoToPoseController;
+using nav::Outcome;
+using nav::load_goal;
+using nav::save_goal;
+using pathways::FlowDepthOutput;
+using pathways::KinectDepthModel;
+using pathways::NavPathway;
+using pathways::all_gpu_extensions;
+using pathways::check_pathway;
+using pathways::goal_from_frames;
+using pathways::make_pathway;
 
 namespace fs = std::filesystem;
 
@@ -46,7 +59,7 @@ int64_t to_ns(double s) { return static_cast<int64_t>(std::llround(s * 1e9)); }
 // Renders the camera at a robot pose into a daemon Frame (grey, and Kinect-style depth when asked).
 class Camera {
  public:
-  Camera(const sim::Scene& scene, const sim::Scenario& s, const daemon::DaemonConfig& c, bool depth)
+  Camera(const sim::Scene& scene, const sim::Scenario& s, const pipeline::DaemonConfig& c, bool depth)
       : mount_(s.camera.mount),
         renderer_(scene, c.camera.intrinsics.scaled(c.pipeline.shape.width, c.pipeline.shape.height),
                   sim::RenderOptions{s.render.supersample, s.render.threads, s.noise, s.seed}),
@@ -54,7 +67,7 @@ class Camera {
         sensor_(s.kinect, c.camera.intrinsics.scaled(c.pipeline.shape.width, c.pipeline.shape.height), s.seed),
         depth_(depth) {}
 
-  void capture(const Pose2& pose, uint64_t id, int64_t t_ns, daemon::Frame& f) {
+  void capture(const Pose2& pose, uint64_t id, int64_t t_ns, pipeline::Frame& f) {
     renderer_.render(sim::camera_pose(pose, mount_), id, false, rendered_);
     const int w = rendered_.grey.width(), h = rendered_.grey.height();
     f.shape(w, h, vision::PixelFormat::Grey, w);
@@ -129,13 +142,13 @@ double heading_error_deg(const Pose2& a, const Pose2& b) { return rad2deg(std::a
 
 }  // namespace
 
-daemon::DaemonConfig mission_config(daemon::DaemonConfig c, const sim::Scenario& s, int width, int height) {
+pipeline::DaemonConfig mission_config(pipeline::DaemonConfig c, const sim::Scenario& s, int width, int height) {
   c.camera.intrinsics = s.camera.intrinsics;
   c.camera.mount = s.camera.mount;
   if (width > 0 && height > 0) {
     c.pipeline.shape.width = width;
     c.pipeline.shape.height = height;
-    const auto sizes = daemon::pyramid_sizes(c.pipeline.shape);
+    const auto sizes = pipeline::pyramid_sizes(c.pipeline.shape);
     if (sizes.back().width < 4 || sizes.back().height < 4)
       throw InputError(fmt::format("size {}x{}: {} pyramid levels at zoom {:g} shrink it below 4x4", width, height,
                                    c.pipeline.shape.levels, c.pipeline.shape.zoom));
@@ -144,7 +157,7 @@ daemon::DaemonConfig mission_config(daemon::DaemonConfig c, const sim::Scenario&
   return c;
 }
 
-MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::DaemonConfig& config,
+MissionRunner::MissionRunner(const sim::Scenario& scenario, const pipeline::DaemonConfig& config,
                              const MissionOptions& options, gpu::Context* ctx)
     : scenario_(scenario), config_(config), options_(options), ctx_(ctx) {
   check_pathway(options_.pathway);
@@ -180,11 +193,11 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
     constexpr int kMaxRestFrames = 10;
     constexpr double kApproachStepM = 0.03;
     sim::SimulatedClock clock(0);
-    daemon::FrameStep step(*ctx_, config_.pipeline.shape, config_.camera.intrinsics,
-                           daemon::Pathway{.gpu = all_gpu_extensions(config_)}, clock);
+    pipeline::FrameStep step(*ctx_, config_.pipeline.shape, config_.camera.intrinsics,
+                           pipeline::Pathway{.gpu = all_gpu_extensions(config_)}, clock);
     Camera camera(*scene_, scenario_, config_, true);
-    daemon::Frame f;
-    daemon::GpuOutput out[2];
+    pipeline::Frame f;
+    pipeline::GpuOutput out[2];
     ImageU8 view;
     const int64_t period = to_ns(1.0 / options_.fps);
     const uint64_t first_id = 1'000'000, at_goal_id = first_id + kApproachFrames - 1;
@@ -199,7 +212,7 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const daemon::Daemon
       odometry.odometry = pose;
       odometry.v_mps = i < kApproachFrames - 1 ? kApproachStepM / ns_to_s(period) : 0.0;
       camera.capture(pose, first_id + uint64_t(i), t, f);
-      daemon::GpuOutput& o = out[have_goal ? 1 : 0];
+      pipeline::GpuOutput& o = out[have_goal ? 1 : 0];
       if (auto r = step.process(f, o, &odometry); !r) throw Error(fmt::format("mission: recording the goal: {}", r.error()));
       if (have_goal) break;  // the residual frame
       if (i == kApproachFrames - 1) view = camera.last().grey;
@@ -235,16 +248,16 @@ MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir) {
   sim::Scenario s = scenario_;
   s.robot.start = start;
   sim::SimPioneer world(s);
-  robot::Pioneer driver(robot::open_serial(world.device(), config_.robot.baud), daemon::pioneer_options(config_));
+  robot::Pioneer driver(robot::open_serial(world.device(), config_.robot.baud), pipeline::pioneer_options(config_));
   Link link(world, driver);
 
   NavPathway pathway = make_pathway(options_.pathway, config_, goal_);
   GoToPoseController& controller = *pathway.controller;
   sim::SimulatedClock clock(0);
-  daemon::FrameStep step(*ctx_, config_.pipeline.shape, config_.camera.intrinsics, std::move(pathway.parts), clock);
-  daemon::Latest<daemon::MotorCommand> commands;
-  daemon::Latest<robot::RobotState> odometry;
-  daemon::MotorLoop motor(driver, commands, odometry, daemon::motor_options(config_));
+  pipeline::FrameStep step(*ctx_, config_.pipeline.shape, config_.camera.intrinsics, std::move(pathway.parts), clock);
+  pipeline::Latest<pipeline::MotorCommand> commands;
+  pipeline::Latest<robot::RobotState> odometry;
+  pipeline::MotorLoop motor(driver, commands, odometry, pipeline::motor_options(config_));
   Camera camera(*scene_, s, config_, options_.pathway == "depth-grid");
 
   std::ofstream log;
@@ -275,8 +288,8 @@ MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir) {
   }
   const int64_t t_start = t;
 
-  daemon::Frame frame;
-  daemon::GpuOutput out;
+  pipeline::Frame frame;
+  pipeline::GpuOutput out;
   bool pending = false;
   int64_t next_capture = t, due = 0;
   int64_t done_at = -1;
@@ -309,12 +322,12 @@ MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir) {
       const auto c0 = std::chrono::steady_clock::now();
       robot::RobotState state;
       odometry.read(state);
-      const daemon::MotorCommand cmd = step.decide(out, state);
+      const pipeline::MotorCommand cmd = step.decide(out, state);
       cpu_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - c0).count();
       commands.write(cmd);
       pending = false;
       ++res.frames;
-      const daemon::MatchResult& m = step.last_match();
+      const pipeline::MatchResult& m = step.last_match();
       const ControllerStatus& cs = controller.status();
       PathSample ps;
       ps.t = ns_to_s(t - t_start);
@@ -350,7 +363,7 @@ MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir) {
       }
       if (cs.outcome != Outcome::Running && done_at < 0) done_at = t;
     }
-    const daemon::MotorLoop::Step ms = motor.step(t);
+    const pipeline::MotorLoop::Step ms = motor.step(t);
     if (!ms.link_ok) throw Error(fmt::format("mission: robot link lost: {}", motor.link_failure()));
     if (done_at >= 0 && t - done_at >= to_ns(options_.settle_s) && std::abs(st.v) < 1e-3 && std::abs(st.w) < 1e-3) {
       stopped = controller.status().reason;
@@ -409,4 +422,4 @@ std::vector<Pose2> sweep_starts(const sim::Scenario& s, int n, double radius_m, 
   return starts;
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

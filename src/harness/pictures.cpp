@@ -13,7 +13,7 @@
 #include "mrnav/core/stats.hpp"
 #include "mrnav/core/viz.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
 
 namespace fs = std::filesystem;
 
@@ -385,4 +385,4 @@ DumpSelection parse_dump_frames(const std::string& text, const char* option) {
   return d;
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

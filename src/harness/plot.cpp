@@ -9,7 +9,7 @@
 #include "mrnav/harness/mission.hpp"
 #include "mrnav/sim/scene.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
 
 namespace {
 
@@ -126,4 +126,4 @@ void plot_sweep(const std::filesystem::path& png, const sim::Scenario& s, const 
   plan.save(png);
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

@@ -30,7 +30,19 @@
 #include "mrnav/vision/tvl1.hpp"
 #include "mrnav/vision/tvl1_params.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
+
+using nav::Goal;
+using nav::load_goal;
+using pathways::FlfExtension;
+using pathways::KinectDepthModel;
+using pathways::LinePixels;
+using pathways::NavPathway;
+using pathways::all_gpu_extensions;
+using pathways::check_pathway;
+using pathways::flf_params;
+using pathways::flow_params;
+using pathways::make_pathway;
 
 namespace fs = std::filesystem;
 
@@ -66,7 +78,7 @@ void check_size(int w, int h) {
 }
 
 // The lines the pathway keeps (as LineMatcher and detect_goal_lines do): FLF grouping, longest first.
-void group_lines(match::FlfGrouper& grouper, const daemon::GpuOutput& out, const match::FlfParams& params, int keep,
+void group_lines(match::FlfGrouper& grouper, const pipeline::GpuOutput& out, const match::FlfParams& params, int keep,
                  match::LineSet& lines) {
   const LinePixels* lp = out.output<LinePixels>();
   lines.clear();
@@ -82,8 +94,8 @@ ImageU8 to_u8(const ImageF& f) {
   return out;
 }
 
-daemon::Percentiles percentiles(std::vector<double> v) {
-  daemon::Percentiles p;
+pipeline::Percentiles percentiles(std::vector<double> v) {
+  pipeline::Percentiles p;
   if (v.empty()) return p;
   p.p50 = stats::percentile(v, 50);
   p.p90 = stats::percentile(v, 90);
@@ -95,19 +107,19 @@ daemon::Percentiles percentiles(std::vector<double> v) {
 // --flow: TV-L1 (vision::TvL1Flow, a stream) on level 0 of every frame's pyramid, for a pathway that has
 // no optic-flow stages: its marks are timed as the others ("tvl1 pyramid", its own pyramid, and "flow");
 // the flow is used only for the pictures.
-class FlowExtension final : public daemon::GpuExtension {
+class FlowExtension final : public pipeline::GpuExtension {
  public:
   explicit FlowExtension(const vision::TvL1Params& p) : params_(p) {}
   const char* name() const override { return "tvl1"; }
-  void setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t) override {
+  void setup(gpu::Context& ctx, const std::vector<pipeline::LevelSize>& sizes, uint32_t) override {
     ctx_ = &ctx;
     ops_ = std::make_unique<vision::ImageOps>(ctx);
     flow_ = std::make_unique<vision::TvL1Flow>(ctx, *ops_, sizes.at(0).width, sizes.at(0).height, params_);
   }
-  void record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) override {
+  void record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame) override {
     has_flow_ = flow_->record_frame(cmd, frame.current->levels.at(0));
   }
-  void collect(const daemon::GpuFrame&, daemon::GpuOutput&) override {}
+  void collect(const pipeline::GpuFrame&, pipeline::GpuOutput&) override {}
   // The last frame's flow (pixels per frame), downloaded: a setup-path read, for the pictures.
   std::optional<FlowField> flow() const {
     if (!has_flow_) return std::nullopt;
@@ -129,7 +141,7 @@ class FlowExtension final : public daemon::GpuExtension {
 
 struct Profiler::Impl {
   ProfileOptions opt;
-  daemon::DaemonConfig config;
+  pipeline::DaemonConfig config;
   MonotonicClock clock;
   std::unique_ptr<gpu::Context> ctx;
   // Source: the simulator's camera on the scripted drive, or a daemon source.
@@ -139,21 +151,21 @@ struct Profiler::Impl {
   std::unique_ptr<KinectDepthModel> kinect;
   sim::RenderedFrame rendered;
   ScriptedDrive drive;
-  std::unique_ptr<daemon::FrameSource> source;
+  std::unique_ptr<pipeline::FrameSource> source;
   std::string source_text;
   // Pipeline.
   std::optional<Goal> goal;
   std::string goal_text;
   std::string pathway;
-  std::unique_ptr<daemon::FrameStep> step;  // the CPU half runs only where it matches() (a goal)
+  std::unique_ptr<pipeline::FrameStep> step;  // the CPU half runs only where it matches() (a goal)
   bool own_lines = false;  // the profiler groups the lines (grid pathways)
   const FlowExtension* flow_ext = nullptr;  // --flow
   match::FlfParams flf;
   match::FlfGrouper grouper;
   match::LineSet lines;
   // Per frame.
-  daemon::Frame frame;
-  daemon::GpuOutput out;
+  pipeline::Frame frame;
+  pipeline::GpuOutput out;
   robot::RobotState robot;
   uint64_t next_id = 0;
 
@@ -178,9 +190,9 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
     throw InputError(fmt::format("--preset '{}': expected one of {}", opt.preset, fmt::join(presets, ", ")));
   if (!(opt.speed_mps > 0 && opt.speed_mps <= 2.0)) throw InputError(fmt::format("speed {} m/s: expected (0, 2]", opt.speed_mps));
   if (!(opt.fps > 0 && opt.fps <= 1000)) throw InputError(fmt::format("fps {}: expected (0, 1000]", opt.fps));
-  const daemon::SourceSpec spec = daemon::parse_source_spec(opt.source);  // InputError for a bad spec
+  const pipeline::SourceSpec spec = pipeline::parse_source_spec(opt.source);  // InputError for a bad spec
 
-  config = opt.config_file.empty() ? daemon::parse_config("", "built-in defaults") : daemon::load_config(opt.config_file);
+  config = opt.config_file.empty() ? pipeline::parse_config("", "built-in defaults") : pipeline::load_config(opt.config_file);
   config.flow.preset = opt.preset;
   // Every frame a keyframe (the flow-grid pathway's flow, egomotion and depth on every frame): the
   // profile measures what one such frame costs, the pipeline's worst case, on every frame it times.
@@ -204,7 +216,7 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
     config.source.spec = opt.source;
     if (spec.kind == "dir") config.source.fps = 1000.0;  // unpaced: the profile measures the pipeline
   }
-  const auto sizes = daemon::pyramid_sizes(config.pipeline.shape);
+  const auto sizes = pipeline::pyramid_sizes(config.pipeline.shape);
   if (sizes.back().width < 4 || sizes.back().height < 4)
     throw InputError(fmt::format("--size {}x{}: {} pyramid levels at zoom {:g} shrink it below 4x4", opt.width,
                                  opt.height, config.pipeline.shape.levels, config.pipeline.shape.zoom));
@@ -232,9 +244,9 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
   }
 
   flf = flf_params(config);
-  std::vector<std::unique_ptr<daemon::GpuExtension>> extensions;
-  std::unique_ptr<daemon::Matcher> matcher;
-  std::unique_ptr<daemon::Controller> controller;
+  std::vector<std::unique_ptr<pipeline::GpuExtension>> extensions;
+  std::unique_ptr<pipeline::Matcher> matcher;
+  std::unique_ptr<pipeline::Controller> controller;
   if (goal) {
     NavPathway p = make_pathway(pathway, config, *goal);
     extensions = std::move(p.parts.gpu);
@@ -254,9 +266,9 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
     extensions.push_back(std::move(e));
   }
   own_lines = !(goal && pathway == "lines");
-  step = std::make_unique<daemon::FrameStep>(
+  step = std::make_unique<pipeline::FrameStep>(
       *ctx, config.pipeline.shape, config.camera.intrinsics,
-      daemon::Pathway{std::move(matcher), std::move(controller), std::move(extensions)}, clock);
+      pipeline::Pathway{std::move(matcher), std::move(controller), std::move(extensions)}, clock);
   // The profile measures slow devices too (a CPU device may take seconds a frame): only a
   // GPU that stops altogether is an error here.
   step->gpu().set_stall_limit_ns(kStallLimitNs);
@@ -264,7 +276,7 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
   if (scenario) {
     open_sim(spec.arg);
   } else {
-    source = daemon::open_source(config.source, clock);
+    source = pipeline::open_source(config.source, clock);
     source_text = source->describe();
   }
 }
@@ -306,19 +318,19 @@ bool Profiler::Impl::capture(int64_t k, ProfileReport& report) {
   }
   const int64_t t0 = monotonic_ns();
   while (true) {
-    const daemon::CaptureResult r = source->capture(frame, kCaptureTimeoutMs);
+    const pipeline::CaptureResult r = source->capture(frame, kCaptureTimeoutMs);
     switch (r.status) {
-      case daemon::CaptureStatus::Frame:
+      case pipeline::CaptureStatus::Frame:
         frame.stamp.id = ++next_id;
         report.dropped += frame.dropped_before;
         return true;
-      case daemon::CaptureStatus::End: spdlog::info("source: {}", r.message); return false;
-      case daemon::CaptureStatus::Error:
+      case pipeline::CaptureStatus::End: spdlog::info("source: {}", r.message); return false;
+      case pipeline::CaptureStatus::Error:
         ++report.errors;
         spdlog::warn("source: {}", r.message);
         break;
-      case daemon::CaptureStatus::NoDevice: spdlog::warn("source: {}", r.message); break;
-      case daemon::CaptureStatus::Timeout: break;
+      case pipeline::CaptureStatus::NoDevice: spdlog::warn("source: {}", r.message); break;
+      case pipeline::CaptureStatus::Timeout: break;
     }
     if (monotonic_ns() - t0 > kNoFrameLimitNs)
       throw Error(fmt::format("{}: no frame within {} s", source_text, kNoFrameLimitNs / 1'000'000'000));
@@ -422,7 +434,7 @@ ProfileReport Profiler::run() {
   int64_t k = 0;
   int failures = 0;
   bool ended = false;
-  daemon::StageTimes own;  // the profiler's own CPU stage ("lines")
+  pipeline::StageTimes own;  // the profiler's own CPU stage ("lines")
   auto one_frame = [&](bool on, bool measured) -> bool {
     if (!m.capture(k, r)) return false;
     m.step->gpu().set_timing(on);
@@ -516,7 +528,7 @@ ProfileReport Profiler::run() {
   for (const auto& s : r.samples) per_stage[size_t(s.stage)].push_back(s.ms);
   for (size_t i = 0; i < r.stages.size(); ++i) {
     StageStats& s = r.stages[i];
-    const daemon::Percentiles p = percentiles(per_stage[i]);
+    const pipeline::Percentiles p = percentiles(per_stage[i]);
     if (s.kind == StageKind::Gpu) s.gpu_ms = p, s.has_gpu = true;
     else s.cpu_ms = p, s.has_cpu = true;
     double sum = 0;
@@ -562,4 +574,4 @@ ProfileReport Profiler::run() {
   return r;
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

@@ -11,16 +11,16 @@
 #include "mrnav/core/io.hpp"
 #include "mrnav/harness/profile.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
 
 namespace {
 
-const daemon::Percentiles& shown(const StageStats& s) { return s.has_gpu ? s.gpu_ms : s.cpu_ms; }
+const pipeline::Percentiles& shown(const StageStats& s) { return s.has_gpu ? s.gpu_ms : s.cpu_ms; }
 
 // Milliseconds (and rates, percentages) in the JSON to 1 ns, i.e. six decimals.
 double ms6(double x) { return std::round(x * 1e6) / 1e6; }
 
-nlohmann::ordered_json percentiles_json(const daemon::Percentiles& p) {
+nlohmann::ordered_json percentiles_json(const pipeline::Percentiles& p) {
   return {{"p50", ms6(p.p50)}, {"p90", ms6(p.p90)}, {"p99", ms6(p.p99)}, {"max", ms6(p.max)}};
 }
 
@@ -319,4 +319,4 @@ void write_plot(const std::filesystem::path& path, const ProfileReport& r) {
   io::write_png_rgb(path, m.cols, m.rows, m.ptr<uint8_t>());
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

@@ -8,7 +8,7 @@
 
 namespace mrnav::nav {
 
-ControllerParams controller_params(const daemon::DaemonConfig& config) {
+ControllerParams controller_params(const pipeline::DaemonConfig& config) {
   const auto& c = config.controller;
   ControllerParams p;
   p.k_rho = c.k_rho, p.k_alpha = c.k_alpha, p.k_beta = c.k_beta;
@@ -235,11 +235,11 @@ void GoToPoseController::command_for(const Pose2& g, double speed_factor, double
   v /= s, w /= s;
 }
 
-daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match, const robot::RobotState& robot,
+pipeline::MotorCommand GoToPoseController::update(const pipeline::MatchResult& match, const robot::RobotState& robot,
                                                 int64_t now_ns) {
   tracker_->observe(robot);
   const double clear = clear_ahead_now(match, now_ns);
-  daemon::MotorCommand c = drive(match, now_ns);
+  pipeline::MotorCommand c = drive(match, now_ns);
   status_.clear_ahead_m = clear;
   if (status_.outcome != Outcome::Running || params_.obstacle_stop_m <= 0.0) return c;
   if (c.v_mps > 0.0 && clear < params_.obstacle_stop_m) {
@@ -258,7 +258,7 @@ daemon::MotorCommand GoToPoseController::update(const daemon::MatchResult& match
     if (!avoiding && ns_to_s(now_ns - blocked_since_ns_) >= params_.obstacle_wait_s) {
       finish(Outcome::Blocked, fmt::format("blocked by an obstacle {:.2f} m ahead for {:.0f} s", clear,
                                            params_.obstacle_wait_s));
-      c = daemon::MotorCommand{};
+      c = pipeline::MotorCommand{};
       c.issued_ns = now_ns;
     }
   } else {
@@ -283,7 +283,7 @@ std::optional<Eigen::Vector2d> GoToPoseController::weak_goal(int64_t now_ns) con
   return (odom->inverse() * Pose2{xs[n / 2], ys[n / 2], 0.0}).translation();
 }
 
-double GoToPoseController::clear_ahead_now(const daemon::MatchResult& match, int64_t now_ns) {
+double GoToPoseController::clear_ahead_now(const pipeline::MatchResult& match, int64_t now_ns) {
   if (match.clear_ahead_m >= 0.0) {
     clear_m_ = match.clear_ahead_m;
     clear_side_ = match.freer_side;
@@ -296,8 +296,8 @@ double GoToPoseController::clear_ahead_now(const daemon::MatchResult& match, int
   return clear_m_ - d.x;
 }
 
-daemon::MotorCommand GoToPoseController::drive(const daemon::MatchResult& match, int64_t now_ns) {
-  daemon::MotorCommand c;
+pipeline::MotorCommand GoToPoseController::drive(const pipeline::MatchResult& match, int64_t now_ns) {
+  pipeline::MotorCommand c;
   c.issued_ns = now_ns;
   if (status_.outcome != Outcome::Running) {
     c.goal_reached = status_.outcome == Outcome::Reached;

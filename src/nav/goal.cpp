@@ -162,7 +162,7 @@ Goal load_recorded(const fs::path& path, const json& j) {
   }
   if (top.has("view")) {
     g.view = io::read_gray(file(top.string("view")));
-    if (const std::string why = daemon::frame_size_problem(g.view.width(), g.view.height()); !why.empty())
+    if (const std::string why = pipeline::frame_size_problem(g.view.width(), g.view.height()); !why.empty())
       throw InputError(fmt::format("{}: view: {}: {}", src, top.string("view"), why));
   }
   const Fields ps(top.object("pathways"), top.where("pathways"), {"depth-grid", "flow-grid", "lines"});

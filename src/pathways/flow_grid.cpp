@@ -20,9 +20,9 @@
 #include "mrnav/vision/image_ops.hpp"
 #include "mrnav/vision/tvl1.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
 
-vision::TvL1Params flow_params(const daemon::DaemonConfig& config) {
+vision::TvL1Params flow_params(const pipeline::DaemonConfig& config) {
   const auto& f = config.flow;
   vision::TvL1Params p = vision::TvL1Params::preset(f.preset);
   if (f.zoom) p.zoom = *f.zoom;
@@ -42,7 +42,7 @@ vision::TvL1Params flow_params(const daemon::DaemonConfig& config) {
 
 namespace {
 
-ego::PipelineParams ego_params(const daemon::DaemonConfig& c) {
+ego::PipelineParams ego_params(const pipeline::DaemonConfig& c) {
   ego::PipelineParams p;
   p.method = c.ego.method == "two-view" ? ego::MotionMethod::TwoView : ego::MotionMethod::Flow;
   p.estimate_both = false;  // the frame path runs only the estimate it uses
@@ -122,7 +122,7 @@ constexpr double kSigmas = 2.0;
 // axis at 320x240). The keyframes that time or a turn starts come with shorter baselines: they carry
 // the fused depth along but do not measure, since depth from a short baseline is noise that the fusion
 // would carry (FlowGrid.MetricObstacleDepthAgreesWithTheTruth, ClosedLoop.FlowGridReachesTheGoal*).
-double min_baseline_m(const daemon::DaemonConfig& c) { return std::max(0.01, 0.5 * c.ego.keyframe_m); }
+double min_baseline_m(const pipeline::DaemonConfig& c) { return std::max(0.01, 0.5 * c.ego.keyframe_m); }
 constexpr float kEdgeRel = 0.05f;
 
 void obstacle_depth(const ego::DepthState& state, const Intrinsics& k, const CameraMount& mount,
@@ -181,7 +181,7 @@ struct FlowGridExtension::State {
   // Keyframes: the last one (its stamp and camera pose), the frame the depth belongs to (the first of
   // the last pair), and the previous frame's pose (to see the robot come to rest).
   bool have_key = false;
-  daemon::FrameStamp key_stamp, depth_stamp;
+  pipeline::FrameStamp key_stamp, depth_stamp;
   std::optional<Pose2> key_pose, depth_pose, previous_pose;
   std::optional<Pose2> measured_pose;  // the camera pose where the depth was last measured (not only carried)
   ImageF depth;                     // the last keyframe pair's outputs, handed out until the next
@@ -192,12 +192,12 @@ struct FlowGridExtension::State {
   ImageF scratch;
 };
 
-FlowGridExtension::FlowGridExtension(const daemon::DaemonConfig& config)
+FlowGridExtension::FlowGridExtension(const pipeline::DaemonConfig& config)
     : config_(config), flow_params_(flow_params(config)) {}
 
 FlowGridExtension::~FlowGridExtension() = default;
 
-void FlowGridExtension::setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t) {
+void FlowGridExtension::setup(gpu::Context& ctx, const std::vector<pipeline::LevelSize>& sizes, uint32_t) {
   const int w = sizes.at(0).width, h = sizes.at(0).height;
   CameraFile camera;
   camera.intrinsics = config_.camera.intrinsics.scaled(w, h);
@@ -211,7 +211,7 @@ void FlowGridExtension::setup(gpu::Context& ctx, const std::vector<daemon::Level
                config_.flow.preset, config_.ego.scale == "odometry" ? "odometry" : "the bases");
 }
 
-bool FlowGridExtension::is_keyframe(const daemon::GpuFrame& frame) {
+bool FlowGridExtension::is_keyframe(const pipeline::GpuFrame& frame) {
   State& s = *s_;
   if (frame.robot) s.odometry.observe(*frame.robot);
   const std::optional<Pose2> pose = s.odometry.at(frame.stamp.t_ns);
@@ -234,7 +234,7 @@ bool FlowGridExtension::is_keyframe(const daemon::GpuFrame& frame) {
                      turned(*s.depth_pose, *pose) >= deg2rad(kRestDeg));
 }
 
-void FlowGridExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) {
+void FlowGridExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame) {
   State& s = *s_;
   const gpu::Buffer& level0 = frame.current->levels[0];
   s.key = is_keyframe(frame);
@@ -272,7 +272,7 @@ void FlowGridExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& fr
   s.recorded = s.pipe.record_pair(cmd, extras);
 }
 
-void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput& out) {
+void FlowGridExtension::collect(const pipeline::GpuFrame& frame, pipeline::GpuOutput& out) {
   State& s = *s_;
   if (!s.key) {
     last_ = {};
@@ -285,7 +285,7 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
   last_.metric_from_odometry = s.last_metric;
   last_.distance_m = s.last_distance;
   // The pair's depth belongs to its first frame, the last keyframe.
-  const daemon::FrameStamp pair_first = s.key_stamp;
+  const pipeline::FrameStamp pair_first = s.key_stamp;
   const std::optional<Pose2> pair_first_pose = s.key_pose;
   s.have_key = true;
   s.key_stamp = frame.stamp;
@@ -340,7 +340,7 @@ void FlowGridExtension::collect(const daemon::GpuFrame& frame, daemon::GpuOutput
   hand_out(out);
 }
 
-void FlowGridExtension::hand_out(daemon::GpuOutput& out) const {
+void FlowGridExtension::hand_out(pipeline::GpuOutput& out) const {
   const State& s = *s_;
   FlowDepthOutput& o = out.output_of<FlowDepthOutput>();
   o.depth_m = s.depth;  // same size every time: the copy reuses the output's storage
@@ -352,7 +352,7 @@ void FlowGridExtension::hand_out(daemon::GpuOutput& out) const {
   o.carried_m = known ? (s.depth_pose->translation() - s.measured_pose->translation()).norm() : 0.0;
 }
 
-void FlowGridExtension::add_pictures(daemon::PictureInputs& in) const {
+void FlowGridExtension::add_pictures(pipeline::PictureInputs& in) const {
   if (!last_.pair) return;
   pictures_.flow = flow();
   pictures_.translational = translational_flow();
@@ -385,4 +385,4 @@ ImageF FlowGridExtension::inverse_depth() const {
   return rho;
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

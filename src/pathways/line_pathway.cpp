@@ -13,7 +13,11 @@
 #include "mrnav/pathways/pathways.hpp"
 #include "mrnav/pipeline/pictured.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
+
+using nav::EndDepths;
+using nav::Goal;
+using nav::GoalTracker;
 
 std::optional<Eigen::Vector2d> floor_point(double u, double v, const Intrinsics& k, const CameraMount& mount,
                                            double max_range_m) {
@@ -25,7 +29,7 @@ std::optional<Eigen::Vector2d> floor_point(double u, double v, const Intrinsics&
   return p;
 }
 
-LineRegParams line_reg_params(const daemon::DaemonConfig& config) {
+LineRegParams line_reg_params(const pipeline::DaemonConfig& config) {
   LineRegParams p;
   p.floor_range_m = config.matcher.line_floor_range_m;
   return p;
@@ -40,7 +44,7 @@ void keep_longest(match::LineSet& lines, int n) {
 
 // The camera the goal's lines were seen with: the recorded one, else the configured camera at the line
 // file's image size.
-std::optional<Intrinsics> goal_camera(const daemon::DaemonConfig& c, const Goal& goal) {
+std::optional<Intrinsics> goal_camera(const pipeline::DaemonConfig& c, const Goal& goal) {
   if (goal.intrinsics) return goal.intrinsics;
   if (goal.lines && goal.lines->lines.width > 0 && goal.lines->lines.height > 0)
     return c.camera.intrinsics.scaled(goal.lines->lines.width, goal.lines->lines.height);
@@ -58,9 +62,9 @@ double fit_quality(const LineRegFit& f) {
   return std::min(1.0, f.coverage / 0.5) * std::min(1.0, f.matched / 8.0);
 }
 
-class LineMatcher final : public daemon::Matcher, public daemon::Pictured {
+class LineMatcher final : public pipeline::Matcher, public pipeline::Pictured {
  public:
-  LineMatcher(const daemon::DaemonConfig& c, const Goal& goal, std::shared_ptr<GoalTracker> tracker)
+  LineMatcher(const pipeline::DaemonConfig& c, const Goal& goal, std::shared_ptr<GoalTracker> tracker)
       : config_(c), flf_(flf_params(c)), reg_params_(line_reg_params(c)), goal_(goal.lines->lines.lines),
         goal_3d_(goal_lines_3d(c, goal)), tracker_(std::move(tracker)) {
     keep_longest(goal_, c.matcher.line_max_lines);
@@ -74,14 +78,14 @@ class LineMatcher final : public daemon::Matcher, public daemon::Pictured {
 
   // The last frame's lines, the goal's, and what the matcher made of them: the line pairs of the image
   // similarity, or the pose-space registration's count (it keeps no pairs).
-  void add_pictures(daemon::PictureInputs& in) const override {
+  void add_pictures(pipeline::PictureInputs& in) const override {
     in.lines = &current_;
     in.goal_lines = &goal_;
     in.correspondences = pairs_seen_;
     in.match_note = note_;
   }
 
-  daemon::MatchResult match(const daemon::GpuOutput& f, const robot::RobotState& robot) override {
+  pipeline::MatchResult match(const pipeline::GpuOutput& f, const robot::RobotState& robot) override {
     tracker_->observe(robot);
     current_.clear();
     pairs_seen_.clear();
@@ -119,7 +123,7 @@ class LineMatcher final : public daemon::Matcher, public daemon::Pictured {
     if (!fit) return {};
     note_ = fmt::format("pose-space registration: {} of {} visible goal lines matched, coverage {:.2f}, RMS {:.1f} px",
                         fit->matched, fit->visible, fit->coverage, fit->rms_px);
-    daemon::MatchResult r;
+    pipeline::MatchResult r;
     r.valid = true;
     r.goal_in_robot = fit->goal_in_robot;
     r.confidence = confidence;
@@ -131,7 +135,7 @@ class LineMatcher final : public daemon::Matcher, public daemon::Pictured {
 
  private:
   // The image similarity alone (the goal has too few lines in 3D).
-  daemon::MatchResult match_similarity(const Intrinsics& k, const std::optional<Pose2>& prediction) {
+  pipeline::MatchResult match_similarity(const Intrinsics& k, const std::optional<Pose2>& prediction) {
     const CameraMount& mount = config_.camera.mount;
     const double depth = config_.matcher.line_scene_depth_m;
     const match::LineMatch m =
@@ -143,7 +147,7 @@ class LineMatcher final : public daemon::Matcher, public daemon::Pictured {
     const auto& s = m.goal_to_current;
     if (std::abs(rad2deg(s.theta)) > config_.matcher.line_max_rotation_deg || !(s.scale > 0.05 && s.scale < 5.0))
       return {};
-    daemon::MatchResult r;
+    pipeline::MatchResult r;
     r.valid = true;
     r.confidence = m.confidence;
     r.correspondences = int(m.correspondences.size());
@@ -162,7 +166,7 @@ class LineMatcher final : public daemon::Matcher, public daemon::Pictured {
     return r;
   }
 
-  const daemon::DaemonConfig config_;
+  const pipeline::DaemonConfig config_;
   match::FlfParams flf_;
   match::SmeParams sme_;
   LineRegParams reg_params_;
@@ -179,7 +183,7 @@ class LineMatcher final : public daemon::Matcher, public daemon::Pictured {
 
 }  // namespace
 
-std::vector<Line3> goal_lines_3d(const daemon::DaemonConfig& config, const Goal& goal) {
+std::vector<Line3> goal_lines_3d(const pipeline::DaemonConfig& config, const Goal& goal) {
   if (!goal.lines) return {};
   const auto k = goal_camera(config, goal);
   if (!k) return {};
@@ -199,7 +203,7 @@ std::vector<Line3> goal_lines_3d(const daemon::DaemonConfig& config, const Goal&
   return lift_goal_lines(lines, d, *k, goal.mount.value_or(config.camera.mount), line_reg_params(config));
 }
 
-std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& config, const Goal& goal,
+std::unique_ptr<pipeline::Matcher> make_line_matcher(const pipeline::DaemonConfig& config, const Goal& goal,
                                                    std::shared_ptr<GoalTracker> tracker) {
   if (!goal.lines || goal.lines->lines.lines.empty())
     throw InputError(fmt::format("goal {}: has no lines for the line pathway (it has: {})", goal.source.string(),
@@ -207,7 +211,7 @@ std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& c
   return std::make_unique<LineMatcher>(config, goal, std::move(tracker));
 }
 
-match::LineSet detect_goal_lines(const daemon::DaemonConfig& config, const daemon::GpuOutput& frame) {
+match::LineSet detect_goal_lines(const pipeline::DaemonConfig& config, const pipeline::GpuOutput& frame) {
   match::FlfGrouper grouper;
   match::LineSet lines;
   const LinePixels* lp = frame.output<LinePixels>();
@@ -217,4 +221,4 @@ match::LineSet detect_goal_lines(const daemon::DaemonConfig& config, const daemo
   return lines;
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

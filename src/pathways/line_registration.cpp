@@ -10,7 +10,9 @@
 
 #include "mrnav/pathways/line_pathway.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
+
+using nav::EndDepths;
 
 namespace {
 
@@ -547,4 +549,4 @@ std::optional<LineRegFit> LineRegistrar::search(std::span<const match::Line> cur
   return out;
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

@@ -20,7 +20,17 @@
 #include "mrnav/pathways/line_pathway.hpp"
 #include "mrnav/pipeline/pictured.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
+
+using nav::ControllerParams;
+using nav::GoToPoseController;
+using nav::Goal;
+using nav::GoalGrid;
+using nav::GoalLines;
+using nav::GoalTracker;
+using nav::advice_lines;
+using nav::controller_params;
+using nav::load_goal;
 
 void check_pathway(const std::string& name) {
   if (std::find(kPathways.begin(), kPathways.end(), name) == kPathways.end())
@@ -29,10 +39,10 @@ void check_pathway(const std::string& name) {
 
 void KinectDepthModel::apply(const ImageF& metres, ImageF& out) const {
   if (!out.same_size(metres)) out = ImageF(metres.width(), metres.height());
-  for (size_t i = 0; i < metres.size(); ++i) out[i] = table_(daemon::kinect_metres_to_raw(metres[i], max_depth_m_));
+  for (size_t i = 0; i < metres.size(); ++i) out[i] = table_(pipeline::kinect_metres_to_raw(metres[i], max_depth_m_));
 }
 
-match::GridParams grid_params(const daemon::DaemonConfig& c) {
+match::GridParams grid_params(const pipeline::DaemonConfig& c) {
   match::GridParams p;
   p.cell = c.representation.cell_m;
   p.max_range = c.representation.range_m;
@@ -41,9 +51,9 @@ match::GridParams grid_params(const daemon::DaemonConfig& c) {
   return p;
 }
 
-match::GridParams flow_grid_params(const daemon::DaemonConfig& c) { return grid_params(c.for_pathway("flow-grid")); }
+match::GridParams flow_grid_params(const pipeline::DaemonConfig& c) { return grid_params(c.for_pathway("flow-grid")); }
 
-match::FlfParams flf_params(const daemon::DaemonConfig& c) {
+match::FlfParams flf_params(const pipeline::DaemonConfig& c) {
   match::FlfParams p;
   p.mag_thresh = c.representation.line_min_gradient;
   p.n_buckets = c.representation.line_buckets;
@@ -63,7 +73,7 @@ struct FlfExtension::Buffers {
 FlfExtension::FlfExtension(const match::FlfParams& params) : params_(params) { params_.validate(); }
 FlfExtension::~FlfExtension() = default;
 
-void FlfExtension::setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t) {
+void FlfExtension::setup(gpu::Context& ctx, const std::vector<pipeline::LevelSize>& sizes, uint32_t) {
   const int w = sizes.at(0).width, h = sizes.at(0).height;
   const size_t n = size_t(w) * size_t(h);
   b_ = std::make_unique<Buffers>();
@@ -74,7 +84,7 @@ void FlfExtension::setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>
   b_->width = w, b_->height = h;
 }
 
-void FlfExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) {
+void FlfExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame) {
   Buffers& b = *b_;
   const size_t n = size_t(b.width) * size_t(b.height);
   cmd.dispatch(b.kernel, {frame.current->levels[0], b.label.device(), b.grad.device()},
@@ -84,7 +94,7 @@ void FlfExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) 
   cmd.mark("flf");
 }
 
-void FlfExtension::collect(const daemon::GpuFrame&, daemon::GpuOutput& out) {
+void FlfExtension::collect(const pipeline::GpuFrame&, pipeline::GpuOutput& out) {
   const Buffers& b = *b_;
   const size_t n = size_t(b.width) * size_t(b.height);
   auto& lp = out.output_of<LinePixels>();
@@ -100,7 +110,7 @@ void FlfExtension::collect(const daemon::GpuFrame&, daemon::GpuOutput& out) {
 
 namespace {
 
-match::GridMatchParams grid_match_params(const daemon::DaemonConfig& c, bool tracking) {
+match::GridMatchParams grid_match_params(const pipeline::DaemonConfig& c, bool tracking) {
   match::GridMatchParams p;
   p.max_rotation_deg = tracking ? c.matcher.grid_track_deg : c.matcher.rotation_range_deg;
   p.rotation_step_deg = c.matcher.rotation_step_deg;
@@ -119,13 +129,13 @@ enum class DepthInput { Sensor, Flow };
 
 const char* pathway_of(DepthInput input) { return input == DepthInput::Flow ? "flow-grid" : "depth-grid"; }
 
-match::GridMatchParams acquire_params(const daemon::DaemonConfig& c, DepthInput input) {
+match::GridMatchParams acquire_params(const pipeline::DaemonConfig& c, DepthInput input) {
   return grid_match_params(c.for_pathway(pathway_of(input)), false);
 }
 
-class GridPathwayMatcher final : public daemon::Matcher, public daemon::Pictured {
+class GridPathwayMatcher final : public pipeline::Matcher, public pipeline::Pictured {
  public:
-  GridPathwayMatcher(std::string name, DepthInput input, const daemon::DaemonConfig& c,
+  GridPathwayMatcher(std::string name, DepthInput input, const pipeline::DaemonConfig& c,
                      const match::OccupancyGrid& goal, std::shared_ptr<GoalTracker> tracker,
                      const match::Advice* advice = nullptr, double refine_confidence = 0.0)
       : name_(std::move(name)), input_(input), gate_m_(c.controller.gate_m), gate_rad_(deg2rad(c.controller.gate_deg)),
@@ -153,14 +163,14 @@ class GridPathwayMatcher final : public daemon::Matcher, public daemon::Pictured
   }
   const char* name() const override { return name_.c_str(); }
 
-  daemon::MatchResult match(const daemon::GpuOutput& f, const robot::RobotState& robot) override {
+  pipeline::MatchResult match(const pipeline::GpuOutput& f, const robot::RobotState& robot) override {
     tracker_->observe(robot);
     const bool flow = input_ == DepthInput::Flow;
     // The optic-flow depth belongs to an earlier frame (a keyframe) and comes again until the next
     // keyframe pair: each depth is matched once, at its own frame's time.
     const FlowDepthOutput* fd = flow ? f.output<FlowDepthOutput>() : nullptr;
     if (flow && !fd) return {};
-    const daemon::FrameStamp stamp = flow ? fd->stamp : f.stamp;
+    const pipeline::FrameStamp stamp = flow ? fd->stamp : f.stamp;
     if (flow && (stamp.id == 0 || stamp.id == last_depth_id_)) return {};
     last_depth_id_ = stamp.id;
     last_.reset();
@@ -172,7 +182,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public daemon::Pictured
     parts().end("grid", t_grid);
     if (!grid) return {};
     // The free path ahead goes with every grid, matched or not: the controller's obstacle stop.
-    daemon::MatchResult r;
+    pipeline::MatchResult r;
     r.stamp = stamp;
     r.clear_ahead_m = grid->clear_ahead(obstacle_half_width_m_, kObstacleCells);
     r.freer_side = grid->freer_side(kFreerSideM);
@@ -242,7 +252,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public daemon::Pictured
   }
 
   // The last frame's grid, and the goal's grid at the pose this frame's match recovered.
-  void add_pictures(daemon::PictureInputs& in) const override {
+  void add_pictures(pipeline::PictureInputs& in) const override {
     if (!last_) return;
     in.grid = &last_->first;
     in.goal_grid = &goal_;
@@ -282,7 +292,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public daemon::Pictured
   // the sketch fitted to every occupied cell of the last kMapM metres of the approach (odometry frame)
   // from that placement averages the drawn objects' displacements (match::fit_advice). A fit that
   // leaves a direction unconstrained (one wall in view) or explains too little is not used.
-  void fit_to_advice(const match::OccupancyGrid& current, const daemon::FrameStamp& stamp, daemon::MatchResult& r) {
+  void fit_to_advice(const match::OccupancyGrid& current, const pipeline::FrameStamp& stamp, pipeline::MatchResult& r) {
     const auto odom = tracker_->odometry_at(stamp.t_ns);
     if (!odom) return;
     if (map_odom_) travelled_ += std::hypot(odom->x - map_odom_->x, odom->y - map_odom_->y);
@@ -314,7 +324,7 @@ class GridPathwayMatcher final : public daemon::Matcher, public daemon::Pictured
   // An advice goal is refined with the robot's own view: once kRefineFrames confident matches in a
   // row of depth measured here (not carried) put the goal within kRefineM, the current grid at the
   // tracked estimate becomes the goal grid, matched from then on with the recorded-goal kernel.
-  void refine(const match::OccupancyGrid& current, const daemon::MatchResult& r, const std::optional<Pose2>& prediction) {
+  void refine(const match::OccupancyGrid& current, const pipeline::MatchResult& r, const std::optional<Pose2>& prediction) {
     const Pose2 at = prediction.value_or(r.goal_in_robot);
     const bool ok = prediction && r.confidence >= refine_confidence_ && !r.carried &&
                     std::hypot(at.x, at.y) <= kRefineM && std::abs(at.theta) <= deg2rad(kRefineDeg);
@@ -373,19 +383,19 @@ class GridPathwayMatcher final : public daemon::Matcher, public daemon::Pictured
   std::optional<match::AdviceFit> fit_;
   double refine_confidence_;
   int refine_run_ = 0;
-  std::optional<std::pair<match::OccupancyGrid, daemon::MatchResult>> last_;  // for the pictures
+  std::optional<std::pair<match::OccupancyGrid, pipeline::MatchResult>> last_;  // for the pictures
 };
 
 }  // namespace
 
-NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& config, const Goal& goal) {
+NavPathway make_pathway(const std::string& name, const pipeline::DaemonConfig& config, const Goal& goal) {
   check_pathway(name);
   NavPathway p;
   p.name = name;
   p.tracker = std::make_shared<GoalTracker>();
   double residual = std::numeric_limits<double>::quiet_NaN();
   // The pathway's own values of [controller], [matcher] and [representation] ([controller.flow-grid] etc.).
-  const daemon::DaemonConfig pc = config.for_pathway(name);
+  const pipeline::DaemonConfig pc = config.for_pathway(name);
   ControllerParams cp = controller_params(pc);
   if (name == "depth-grid" || name == "flow-grid") {
     const GoalGrid* g = goal.grid(name);
@@ -424,15 +434,15 @@ NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& con
   return p;
 }
 
-std::vector<std::unique_ptr<daemon::GpuExtension>> all_gpu_extensions(const daemon::DaemonConfig& config) {
-  std::vector<std::unique_ptr<daemon::GpuExtension>> e;
+std::vector<std::unique_ptr<pipeline::GpuExtension>> all_gpu_extensions(const pipeline::DaemonConfig& config) {
+  std::vector<std::unique_ptr<pipeline::GpuExtension>> e;
   e.push_back(std::make_unique<FlfExtension>(flf_params(config)));
   e.push_back(std::make_unique<FlowGridExtension>(config));
   return e;
 }
 
-Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutput& first,
-                      const daemon::GpuOutput* second) {
+Goal goal_from_frames(const pipeline::DaemonConfig& config, const pipeline::GpuOutput& first,
+                      const pipeline::GpuOutput* second) {
   Goal g;
   g.intrinsics = first.intrinsics;
   g.mount = config.camera.mount;
@@ -474,7 +484,7 @@ Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutpu
       if (name == "lines" ? !g.lines : !grid) continue;
       NavPathway p = make_pathway(name, config, g);
       robot::RobotState still;
-      const daemon::MatchResult m = p.parts.matcher->match(*second, still);
+      const pipeline::MatchResult m = p.parts.matcher->match(*second, still);
       const double r = m.valid ? m.residual : std::numeric_limits<double>::quiet_NaN();
       if (name == "lines") g.lines->residual = r;
       else (name == "depth-grid" ? g.depth_grid : g.flow_grid)->residual = r;
@@ -483,34 +493,34 @@ Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutpu
   return g;
 }
 
-Goal record_goal(const daemon::DaemonConfig& config, const Clock& clock, int frames) {
+Goal record_goal(const pipeline::DaemonConfig& config, const Clock& clock, int frames) {
   if (frames < 2) throw InputError(fmt::format("record goal: {} frames: expected at least 2", frames));
   gpu::ContextOptions o;
   o.device_name = config.gpu.device;
   if (config.gpu.validation) o.validation = true;
   gpu::Context ctx(o);
-  const std::unique_ptr<daemon::FrameSource> source = daemon::open_source(config.source, clock);
+  const std::unique_ptr<pipeline::FrameSource> source = pipeline::open_source(config.source, clock);
   spdlog::info("record goal: source {}", source->describe());
-  daemon::FrameStep frame_step(ctx, config.pipeline.shape, config.camera.intrinsics,
-                              daemon::Pathway{.gpu = all_gpu_extensions(config)}, clock);
-  daemon::Frame f;
-  std::vector<daemon::GpuOutput> out(2);
+  pipeline::FrameStep frame_step(ctx, config.pipeline.shape, config.camera.intrinsics,
+                              pipeline::Pathway{.gpu = all_gpu_extensions(config)}, clock);
+  pipeline::Frame f;
+  std::vector<pipeline::GpuOutput> out(2);
   ImageU8 view;
   constexpr int kTimeoutMs = 2000, kMaxTimeouts = 5;
   int got = 0, timeouts = 0;
   while (got < frames) {
-    const daemon::CaptureResult c = source->capture(f, kTimeoutMs);
-    if (c.status == daemon::CaptureStatus::Timeout || c.status == daemon::CaptureStatus::NoDevice) {
+    const pipeline::CaptureResult c = source->capture(f, kTimeoutMs);
+    if (c.status == pipeline::CaptureStatus::Timeout || c.status == pipeline::CaptureStatus::NoDevice) {
       if (++timeouts >= kMaxTimeouts)
         throw Error(fmt::format("record goal: {}: no frame within {} s{}{}", source->describe(),
                                 kTimeoutMs * kMaxTimeouts / 1000, c.message.empty() ? "" : ": ", c.message));
       continue;
     }
-    if (c.status == daemon::CaptureStatus::Error) {
+    if (c.status == pipeline::CaptureStatus::Error) {
       spdlog::warn("record goal: {}", c.message);
       continue;
     }
-    if (c.status == daemon::CaptureStatus::End) break;
+    if (c.status == pipeline::CaptureStatus::End) break;
     timeouts = 0;
     std::swap(out[0], out[1]);
     if (auto r = frame_step.process(f, out[1], nullptr); !r) throw Error(fmt::format("record goal: {}", r.error()));
@@ -531,15 +541,15 @@ Goal record_goal(const daemon::DaemonConfig& config, const Clock& clock, int fra
   return g;
 }
 
-daemon::Pathway pathway_for_goal(const daemon::DaemonConfig& config) {
+pipeline::Pathway pathway_for_goal(const pipeline::DaemonConfig& config) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(config.goal.file, ec))
     throw InputError(fmt::format("goal {}: no such file", config.goal.file));
   const Goal goal = load_goal(config.goal.file, config.representation.cell_m);
-  daemon::Pathway p = make_pathway(config.pipeline.pathway, config, goal).parts;
+  pipeline::Pathway p = make_pathway(config.pipeline.pathway, config, goal).parts;
   spdlog::info("goal loaded: {} (pathway {}, matcher {}, controller {})", config.goal.file, config.pipeline.pathway,
                p.matcher->name(), p.controller->name());
   return p;
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

@@ -14,7 +14,7 @@
 #include "mrnav/core/log.hpp"
 #include "mrnav/robot/stream.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 namespace {
 
@@ -746,4 +746,4 @@ std::filesystem::path state_dir(const DaemonConfig& c) {
 
 std::filesystem::path motors_marker(const std::filesystem::path& dir) { return dir / "motors-armed"; }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

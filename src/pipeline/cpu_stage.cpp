@@ -4,7 +4,7 @@
 
 #include "mrnav/pipeline/stage_profile.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 CpuStage::CpuStage(std::unique_ptr<Matcher> matcher, std::unique_ptr<Controller> controller, const Clock& clock,
                    StageProfile* profile)
@@ -36,4 +36,4 @@ MotorCommand CpuStage::run(const GpuOutput& frame, const robot::RobotState& robo
   return c;
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 namespace {
 
@@ -53,4 +53,4 @@ ImageF inverse_of_depth(const ImageF& depth_m) {
   return rho;
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

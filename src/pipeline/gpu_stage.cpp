@@ -9,7 +9,7 @@
 
 #include "mrnav/core/error.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 using gpu::Hazard;
 using vision::Interp;
@@ -263,4 +263,4 @@ std::vector<ImageF> reference_pyramid(const Frame& frame, const PyramidShape& sh
   return levels;
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

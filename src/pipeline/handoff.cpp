@@ -12,7 +12,7 @@
 
 #include "mrnav/core/error.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 IndexQueue::IndexQueue(size_t capacity)
     : capacity_(std::max<size_t>(1, capacity)), queue_(capacity_), free_(capacity_ + 2) {
@@ -106,4 +106,4 @@ bool Waker::wait(int timeout_ms) {
   return true;
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

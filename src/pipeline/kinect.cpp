@@ -14,7 +14,7 @@
 
 #include "mrnav/core/error.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 double kinect_raw_to_metres(uint16_t raw, double max_depth_m) {
   if (raw >= kKinectNoData) return std::numeric_limits<double>::quiet_NaN();
@@ -167,4 +167,4 @@ std::string KinectSource::describe() const {
   return fmt::format("kinect {} (640x480 11-bit depth to metres, max {:g} m, RGB video)", index_, options_.max_depth_m);
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

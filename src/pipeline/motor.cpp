@@ -14,7 +14,7 @@
 
 #include "mrnav/pipeline/stage_profile.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 const char* to_string(StopReason r) {
   switch (r) {
@@ -337,4 +337,4 @@ void MotorThread::run(std::function<void(const std::string&)> on_link_lost) {
   if (!lost.empty() && on_link_lost) on_link_lost(lost);
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -13,7 +13,7 @@
 #include "mrnav/pipeline/kinect.hpp"
 #include "mrnav/pipeline/v4l2.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 void Frame::shape(int w, int h, vision::PixelFormat f, int row) {
   width = w;
@@ -133,4 +133,4 @@ std::string DirSource::describe() const {
   return fmt::format("dir {} ({} images, {:g} fps{})", dir_.string(), files_.size(), fps_, loop_ ? ", looped" : "");
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

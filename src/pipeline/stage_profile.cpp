@@ -6,7 +6,7 @@
 
 #include "mrnav/core/stats.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 namespace {
 Percentiles percentiles_of(std::vector<double> x) {
@@ -137,4 +137,4 @@ std::vector<std::string> dump_lines(const ProfileSnapshot& s) {
   return lines;
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

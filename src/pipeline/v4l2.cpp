@@ -17,7 +17,7 @@
 
 #include "mrnav/core/error.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 namespace {
 
@@ -507,4 +507,4 @@ std::string V4l2Source::describe() const {
                      bytesperline_, maps_.size());
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -14,15 +14,15 @@ int main(int argc, char** argv) {
   const int want = argc > 1 ? std::atoi(argv[1]) : 1;
   MonotonicClock clock;
   try {
-    daemon::KinectSource src(0, daemon::SourceOptions::Kinect{.max_depth_m = 10.0}, clock);
-    daemon::KinectDepthTable table(10.0);
-    daemon::Frame f;
+    pipeline::KinectSource src(0, pipeline::SourceOptions::Kinect{.max_depth_m = 10.0}, clock);
+    pipeline::KinectDepthTable table(10.0);
+    pipeline::Frame f;
     int frames = 0, bad = 0;
     int64_t last_t = 0;
     for (int tries = 0; tries < 200 && frames < want; ++tries) {
       const auto r = src.capture(f, 500);
-      if (r.status == daemon::CaptureStatus::End) break;
-      if (r.status != daemon::CaptureStatus::Frame) continue;
+      if (r.status == pipeline::CaptureStatus::End) break;
+      if (r.status != pipeline::CaptureStatus::Frame) continue;
       if (f.width != 640 || f.height != 480 || f.format != vision::PixelFormat::Rgb24 || f.depth_m.width() != 640) {
         std::printf("frame %d: wrong shape %dx%d format %d depth %dx%d\n", frames, f.width, f.height, int(f.format),
                     f.depth_m.width(), f.depth_m.height());

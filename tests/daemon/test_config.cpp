@@ -11,7 +11,7 @@
 #include "test_support.hpp"
 
 using namespace mrnav;
-using namespace mrnav::daemon;
+using namespace mrnav::pipeline;
 
 namespace {
 

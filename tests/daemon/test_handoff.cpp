@@ -5,7 +5,7 @@
 
 #include "mrnav/pipeline/handoff.hpp"
 
-using namespace mrnav::daemon;
+using namespace mrnav::pipeline;
 
 namespace {
 

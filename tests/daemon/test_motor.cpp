@@ -21,7 +21,7 @@
 #include "scripted_robot.hpp"
 
 using namespace mrnav;
-using namespace mrnav::daemon;
+using namespace mrnav::pipeline;
 using robot::arcos::Command;
 
 namespace {

@@ -203,7 +203,7 @@ TEST(Mrnavd, ClosedPtyStopsTheDaemonAndSaysWhy) {
 TEST(Mrnavd, ResetEndsTheRunAndTheNextStartWaitsForTheOperator) {
   const fs::path scratch = test::scratch_dir();
   const fs::path state = scratch / "state";
-  const fs::path marker = daemon::motors_marker(state);
+  const fs::path marker = pipeline::motors_marker(state);
   test::FakePioneer robot(robot::open_pty(), {});
   const std::vector<std::string> args{kMrnavd, "--config", kShippedConfig, "--serial", robot.slave_path(), "--source",
                                       "dir:" + image_dir(scratch).string(), "--state-dir", state.string()};
@@ -300,7 +300,7 @@ TEST(Mrnavd, ConfigErrorsAreOneLineAndExitTwo) {
   Child baud({kMrnavd, "--check-config", kShippedConfig, "--baud", "4800"}, scratch / "baud.log");
   EXPECT_EQ(baud.wait_exit(10000), 2);
 
-  // A goal file is read before any device is opened (nav::pathway_for_goal, before the daemon starts):
+  // A goal file is read before any device is opened (pathways::pathway_for_goal, before the daemon starts):
   // one that is not a goal is a usage error naming the file.
   const fs::path goal = scratch / "goal.json";
   std::ofstream(goal) << "{}";
@@ -380,15 +380,15 @@ TEST(Mrnavd, PeriodicSummaryLineAtInfo) {
 // --- In process: a pipeline that stops mid-run.
 
 // A source that delivers frames until paused, then nothing (a hung camera or pipeline).
-class PausableSource final : public daemon::FrameSource {
+class PausableSource final : public pipeline::FrameSource {
  public:
   explicit PausableSource(std::atomic<bool>& paused) : paused_(paused) {}
-  daemon::CaptureResult capture(daemon::Frame& f, int timeout_ms) override {
+  pipeline::CaptureResult capture(pipeline::Frame& f, int timeout_ms) override {
     std::this_thread::sleep_for(std::chrono::milliseconds(std::min(timeout_ms, 50)));
-    if (paused_.load()) return {daemon::CaptureStatus::Timeout, {}};
+    if (paused_.load()) return {pipeline::CaptureStatus::Timeout, {}};
     f.shape(64, 48, vision::PixelFormat::Grey, 64);
     f.stamp.t_ns = monotonic_ns();
-    return {daemon::CaptureStatus::Frame, {}};
+    return {pipeline::CaptureStatus::Frame, {}};
   }
   std::string describe() const override { return "pausable test source"; }
 
@@ -397,12 +397,12 @@ class PausableSource final : public daemon::FrameSource {
 };
 
 // A controller that drives forward at 0.2 m/s every frame and remembers when it last did.
-class Forward final : public daemon::Controller {
+class Forward final : public pipeline::Controller {
  public:
   explicit Forward(std::atomic<int64_t>& last) : last_(last) {}
   const char* name() const override { return "forward (test)"; }
-  daemon::MotorCommand update(const daemon::MatchResult&, const robot::RobotState&, int64_t now) override {
-    daemon::MotorCommand c;
+  pipeline::MotorCommand update(const pipeline::MatchResult&, const robot::RobotState&, int64_t now) override {
+    pipeline::MotorCommand c;
     c.v_mps = 0.2;
     c.issued_ns = now;
     last_.store(now);
@@ -416,17 +416,17 @@ class Forward final : public daemon::Controller {
 TEST(DaemonInProcess, PipelineStoppedMidRunStopsTheRobotWithin250ms) {
   static std::atomic<bool> paused{false};
   static std::atomic<int64_t> last_command{0};
-  daemon::register_source("sim", [](const daemon::SourceSpec&, const daemon::SourceOptions&, const Clock&) {
+  pipeline::register_source("sim", [](const pipeline::SourceSpec&, const pipeline::SourceOptions&, const Clock&) {
     return std::make_unique<PausableSource>(paused);
   });
-  daemon::Pathway pathway;  // the caller's: drives forward whatever it sees
-  pathway.matcher = std::make_unique<daemon::NoMatcher>();
+  pipeline::Pathway pathway;  // the caller's: drives forward whatever it sees
+  pathway.matcher = std::make_unique<pipeline::NoMatcher>();
   pathway.controller = std::make_unique<Forward>(last_command);
   test::FakePioneer robot(robot::open_pty(), {});
-  auto config = daemon::parse_config(
+  auto config = pipeline::parse_config(
       "[pipeline]\nwidth = 64\nheight = 48\nlevels = 2\npathway = \"depth-grid\"\n[motor]\nrealtime_priority = 0\n",
       "inprocess.toml");
-  daemon::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:pausable")});
+  pipeline::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:pausable")});
   MonotonicClock clock;
   daemon::Daemon d(std::move(config), clock, std::move(pathway));
   int status = -1;
@@ -458,11 +458,11 @@ TEST(DaemonInProcess, PipelineStoppedMidRunStopsTheRobotWithin250ms) {
 
 // A matcher that throws, and a GPU stage that fails its frames: the robot is stopped within 100 ms,
 // STOP and CLOSE are sent, and run() returns 1.
-class ThrowingMatcher final : public daemon::Matcher {
+class ThrowingMatcher final : public pipeline::Matcher {
  public:
   explicit ThrowingMatcher(std::atomic<int64_t>& throw_at) : throw_at_(throw_at) {}
   const char* name() const override { return "throwing (test)"; }
-  daemon::MatchResult match(const daemon::GpuOutput&, const robot::RobotState&) override {
+  pipeline::MatchResult match(const pipeline::GpuOutput&, const robot::RobotState&) override {
     if (armed_.load()) {
       throw_at_.store(monotonic_ns());
       throw std::runtime_error("matcher exploded (test)");
@@ -476,10 +476,10 @@ class ThrowingMatcher final : public daemon::Matcher {
 };
 
 // Frames until `broken`, then frames with no pixels, which the GPU stage fails (one error per frame).
-class BreakingSource final : public daemon::FrameSource {
+class BreakingSource final : public pipeline::FrameSource {
  public:
   BreakingSource(std::atomic<bool>& broken, std::atomic<int64_t>& broke_at) : broken_(broken), broke_at_(broke_at) {}
-  daemon::CaptureResult capture(daemon::Frame& f, int timeout_ms) override {
+  pipeline::CaptureResult capture(pipeline::Frame& f, int timeout_ms) override {
     std::this_thread::sleep_for(std::chrono::milliseconds(std::min(timeout_ms, 20)));
     if (broken_.load()) {
       int64_t zero = 0;
@@ -489,7 +489,7 @@ class BreakingSource final : public daemon::FrameSource {
       f.shape(64, 48, vision::PixelFormat::Grey, 64);
     }
     f.stamp.t_ns = monotonic_ns();
-    return {daemon::CaptureStatus::Frame, {}};
+    return {pipeline::CaptureStatus::Frame, {}};
   }
   std::string describe() const override { return "breaking test source"; }
 
@@ -508,13 +508,13 @@ struct FaultRun {
 template <typename Fault>
 FaultRun drive_then_fault(test::FakePioneer& robot, Fault fault, std::atomic<int64_t>& when) {
   static std::atomic<int64_t> last_command{0};
-  daemon::Pathway pathway;  // the caller's: drives forward until its matcher throws at when()
+  pipeline::Pathway pathway;  // the caller's: drives forward until its matcher throws at when()
   pathway.matcher = std::make_unique<ThrowingMatcher>(when);
   pathway.controller = std::make_unique<Forward>(last_command);
-  auto config = daemon::parse_config(
+  auto config = pipeline::parse_config(
       "[pipeline]\nwidth = 64\nheight = 48\nlevels = 2\npathway = \"depth-grid\"\n[motor]\nrealtime_priority = 0\n",
       "fault.toml");
-  daemon::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:breaking")});
+  pipeline::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:breaking")});
   MonotonicClock clock;
   FaultRun out;
   daemon::Daemon d(std::move(config), clock, std::move(pathway));
@@ -536,7 +536,7 @@ FaultRun drive_then_fault(test::FakePioneer& robot, Fault fault, std::atomic<int
 TEST(DaemonInProcess, MatcherThatThrowsStopsTheRobotAndExitsOne) {
   static std::atomic<bool> broken{false};
   static std::atomic<int64_t> broke_at{0}, threw_at{0};
-  daemon::register_source("sim", [](const daemon::SourceSpec&, const daemon::SourceOptions&, const Clock&) {
+  pipeline::register_source("sim", [](const pipeline::SourceSpec&, const pipeline::SourceOptions&, const Clock&) {
     return std::make_unique<BreakingSource>(broken, broke_at);
   });
   test::FakePioneer robot(robot::open_pty(), {});
@@ -554,7 +554,7 @@ TEST(DaemonInProcess, MatcherThatThrowsStopsTheRobotAndExitsOne) {
 TEST(DaemonInProcess, FailingGpuStageStopsTheRobotAndExitsOne) {
   static std::atomic<bool> broken{false};
   static std::atomic<int64_t> broke_at{0};
-  daemon::register_source("sim", [](const daemon::SourceSpec&, const daemon::SourceOptions&, const Clock&) {
+  pipeline::register_source("sim", [](const pipeline::SourceSpec&, const pipeline::SourceOptions&, const Clock&) {
     return std::make_unique<BreakingSource>(broken, broke_at);
   });
   test::FakePioneer robot(robot::open_pty(), {});
@@ -575,15 +575,15 @@ TEST(DaemonInProcess, FailingGpuStageStopsTheRobotAndExitsOne) {
 // --- In process, with systemd's notification socket: READY after setup, WATCHDOG=1 only while every
 // thread makes progress, the robot stopped while a thread is stuck, STOPPING at the end.
 
-class StallableSource final : public daemon::FrameSource {
+class StallableSource final : public pipeline::FrameSource {
  public:
   explicit StallableSource(std::atomic<int>& stall_ms) : stall_ms_(stall_ms) {}
-  daemon::CaptureResult capture(daemon::Frame& f, int timeout_ms) override {
+  pipeline::CaptureResult capture(pipeline::Frame& f, int timeout_ms) override {
     if (const int s = stall_ms_.exchange(0); s > 0) std::this_thread::sleep_for(std::chrono::milliseconds(s));
     std::this_thread::sleep_for(std::chrono::milliseconds(std::min(timeout_ms, 40)));
     f.shape(32, 24, vision::PixelFormat::Grey, 32);
     f.stamp.t_ns = monotonic_ns();
-    return {daemon::CaptureStatus::Frame, {}};
+    return {pipeline::CaptureStatus::Frame, {}};
   }
   std::string describe() const override { return "stallable test source"; }
 
@@ -635,7 +635,7 @@ struct NotifySocket {
 
 TEST(DaemonInProcess, SystemdReadyWatchdogOnlyWhileThreadsProgressAndStopping) {
   static std::atomic<int> stall{0};
-  daemon::register_source("sim", [](const daemon::SourceSpec&, const daemon::SourceOptions&, const Clock&) {
+  pipeline::register_source("sim", [](const pipeline::SourceSpec&, const pipeline::SourceOptions&, const Clock&) {
     return std::make_unique<StallableSource>(stall);
   });
   const fs::path scratch = test::scratch_dir();
@@ -644,10 +644,10 @@ TEST(DaemonInProcess, SystemdReadyWatchdogOnlyWhileThreadsProgressAndStopping) {
   ::setenv("WATCHDOG_USEC", "400000", 1);  // WATCHDOG=1 every 200 ms
   ::unsetenv("WATCHDOG_PID");
   test::FakePioneer robot(robot::open_pty(), {});
-  auto config = daemon::parse_config(
+  auto config = pipeline::parse_config(
       "[pipeline]\nwidth = 32\nheight = 24\nlevels = 1\n[motor]\nrealtime_priority = 0\n[watchdog]\nstall_ms = 300\n",
       "notify.toml");
-  daemon::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:stallable")});
+  pipeline::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:stallable")});
   MonotonicClock clock;
   auto d = std::make_unique<daemon::Daemon>(std::move(config), clock);
   int status = -1;
@@ -683,7 +683,7 @@ TEST(DaemonInProcess, SystemdReadyWatchdogOnlyWhileThreadsProgressAndStopping) {
 // robot; the pings come back with the frames.
 TEST(DaemonInProcess, WatchdogWithheldWhileNoFramesFlow) {
   static std::atomic<bool> paused{false};
-  daemon::register_source("sim", [](const daemon::SourceSpec&, const daemon::SourceOptions&, const Clock&) {
+  pipeline::register_source("sim", [](const pipeline::SourceSpec&, const pipeline::SourceOptions&, const Clock&) {
     return std::make_unique<PausableSource>(paused);
   });
   const fs::path scratch = test::scratch_dir();
@@ -692,10 +692,10 @@ TEST(DaemonInProcess, WatchdogWithheldWhileNoFramesFlow) {
   ::setenv("WATCHDOG_USEC", "400000", 1);  // WATCHDOG=1 every 200 ms
   ::unsetenv("WATCHDOG_PID");
   test::FakePioneer robot(robot::open_pty(), {});
-  auto config = daemon::parse_config("[source]\nfps = 20\n[pipeline]\nwidth = 64\nheight = 48\nlevels = 1\n[motor]\n"
+  auto config = pipeline::parse_config("[source]\nfps = 20\n[pipeline]\nwidth = 64\nheight = 48\nlevels = 1\n[motor]\n"
                                      "realtime_priority = 0\n[watchdog]\nstall_ms = 300\n",
                                      "flow.toml");
-  daemon::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:pausable")});
+  pipeline::apply_overrides(config, {.serial = robot.slave_path(), .source = std::string("sim:pausable")});
   MonotonicClock clock;
   auto d = std::make_unique<daemon::Daemon>(std::move(config), clock);
   int status = -1;

@@ -21,14 +21,14 @@ struct Drive {
   sim::PioneerServer server;
   std::unique_ptr<robot::ByteStream> robot_end;
   std::unique_ptr<robot::Pioneer> driver;
-  daemon::Latest<daemon::MotorCommand> commands;
-  daemon::Latest<robot::RobotState> odometry;
-  std::unique_ptr<daemon::MotorLoop> loop;
+  pipeline::Latest<pipeline::MotorCommand> commands;
+  pipeline::Latest<robot::RobotState> odometry;
+  std::unique_ptr<pipeline::MotorLoop> loop;
   int64_t t = 0;
 
   Drive(const sim::Scenario& s, double stop_m) : Drive(s, guard_options(stop_m), sonar_on()) {}
-  static daemon::MotorOptions guard_options(double stop_m) {
-    daemon::MotorOptions mo;
+  static pipeline::MotorOptions guard_options(double stop_m) {
+    pipeline::MotorOptions mo;
     mo.sonar_stop_m = stop_m;
     return mo;
   }
@@ -37,7 +37,7 @@ struct Drive {
     po.sonar = true;
     return po;
   }
-  Drive(const sim::Scenario& s, const daemon::MotorOptions& mo, const robot::PioneerOptions& po) : server(s) {
+  Drive(const sim::Scenario& s, const pipeline::MotorOptions& mo, const robot::PioneerOptions& po) : server(s) {
     auto pair = robot::make_stream_pair();
     robot_end = std::move(pair.b);
     driver = std::make_unique<robot::Pioneer>(std::move(pair.a), po);
@@ -51,7 +51,7 @@ struct Drive {
         return;
       }
     }
-    loop = std::make_unique<daemon::MotorLoop>(*driver, commands, odometry, mo);
+    loop = std::make_unique<pipeline::MotorLoop>(*driver, commands, odometry, mo);
   }
   // The driver's bytes to the robot, the robot's time to t, its bytes back.
   void pump() {
@@ -73,7 +73,7 @@ struct Drive {
     while (t < end) {
       if (t >= next_command) {
         next_command += 50 * kMs;
-        daemon::MotorCommand m;
+        pipeline::MotorCommand m;
         m.v_mps = v;
         m.issued_ns = t;
         commands.write(m);
@@ -103,8 +103,8 @@ TEST(SonarGuard, StopsShortOfACrateAndBacksAway) {
   EXPECT_GT(gap, 0.3) << "stopped " << gap << " m from the crate";
   EXPECT_LT(gap, 0.5) << "stopped " << gap << " m from the crate";
   EXPECT_EQ(d.server.drive().v(), 0.0);
-  EXPECT_EQ(d.loop->sonar_hold(), daemon::SonarHold::Blocked);
-  EXPECT_EQ(d.loop->stop_reason(), daemon::StopReason::None);
+  EXPECT_EQ(d.loop->sonar_hold(), pipeline::SonarHold::Blocked);
+  EXPECT_EQ(d.loop->stop_reason(), pipeline::StopReason::None);
   const double x = d.server.drive().true_pose().x;
   d.run(-0.2, 1500);
   EXPECT_LT(d.server.drive().true_pose().x, x - 0.1) << "backing away is free";
@@ -114,8 +114,8 @@ TEST(SonarGuard, StopsShortOfACrateAndBacksAway) {
 // them) have the guard on: commanded at twice the top speed straight at the crate, the robot is
 // clamped to max_speed_mps and stops short of it.
 TEST(SonarGuard, ShippedDefaultsStopShortAtTopSpeed) {
-  const daemon::DaemonConfig c = daemon::parse_config("", "built-in defaults");
-  Drive d(crate_ahead(), daemon::motor_options(c), daemon::pioneer_options(c));
+  const pipeline::DaemonConfig c = pipeline::parse_config("", "built-in defaults");
+  Drive d(crate_ahead(), pipeline::motor_options(c), pipeline::pioneer_options(c));
   ASSERT_TRUE(d.loop);
   d.run(2.0 * c.robot.max_speed_mps, 8000);
   const double gap = d.gap_to(2.3);
@@ -123,7 +123,7 @@ TEST(SonarGuard, ShippedDefaultsStopShortAtTopSpeed) {
   EXPECT_EQ(d.server.counters().collisions, 0u);
   EXPECT_GT(gap, c.robot.sonar_stop_m - 0.1) << "stopped " << gap << " m from the crate";
   EXPECT_EQ(d.server.drive().v(), 0.0);
-  EXPECT_EQ(d.loop->sonar_hold(), daemon::SonarHold::Blocked);
+  EXPECT_EQ(d.loop->sonar_hold(), pipeline::SonarHold::Blocked);
 }
 
 TEST(SonarGuard, WithoutItTheSameDriveHitsTheCrate) {

@@ -15,7 +15,7 @@
 #include "test_support.hpp"
 
 using namespace mrnav;
-using namespace mrnav::daemon;
+using namespace mrnav::pipeline;
 
 namespace {
 

@@ -3,7 +3,7 @@
 
 #include "mrnav/pipeline/stage_profile.hpp"
 
-using namespace mrnav::daemon;
+using namespace mrnav::pipeline;
 
 namespace {
 

@@ -19,6 +19,12 @@
 #include "test_support.hpp"
 
 namespace mrnav::nav {
+
+using harness::MissionOptions;
+using harness::MissionResult;
+using harness::MissionRunner;
+using harness::mission_config;
+using pathways::grid_params;
 namespace {
 
 sim::Scenario lab() { return sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml"); }
@@ -56,7 +62,7 @@ TEST(SketchScenario, DeterministicIncompleteOffScaleAndInItsOwnFrame) {
 // sketches jittered by 0.2 m, off scale by up to 10%, with one object in five left out.
 TEST(AdviceMatch, JitteredRescaledIncompleteSketchMatchesRenderedViews) {
   const sim::Scenario s = lab();
-  const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 160, 120);
+  const pipeline::DaemonConfig c = mission_config(pipeline::parse_config("", "built-in defaults"), s, 160, 120);
   const Intrinsics k = s.camera.intrinsics.scaled(160, 120);
   const sim::Scene scene(s);
   sim::Renderer renderer(scene, k, {1, 1, s.noise, s.seed});
@@ -111,7 +117,7 @@ class AdviceClosedLoop : public test::GpuTest {};
 // The hand-drawn sketch of lab-6m as the goal of the depth-grid pathway at 160x120.
 TEST_F(AdviceClosedLoop, DepthGridReachesTheHandDrawnSketchsGoal) {
   const sim::Scenario s = lab();
-  const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 160, 120);
+  const pipeline::DaemonConfig c = mission_config(pipeline::parse_config("", "built-in defaults"), s, 160, 120);
   MissionOptions o;
   o.pathway = "depth-grid";
   o.goal_file = std::string(MRNAV_SOURCE_DIR) + "/config/advice/lab-6m-sketch.json";

@@ -14,7 +14,7 @@
 #include "mrnav/sim/scenario.hpp"
 #include "test_support.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
 namespace {
 
 class ClosedLoop : public test::GpuTest {
@@ -22,7 +22,7 @@ class ClosedLoop : public test::GpuTest {
   MissionResult run(const std::string& pathway, int width, int height, const Pose2* start = nullptr,
                     const std::string& toml = "") {
     const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
-    const daemon::DaemonConfig c = mission_config(daemon::parse_config(toml, "built-in defaults"), s, width, height);
+    const pipeline::DaemonConfig c = mission_config(pipeline::parse_config(toml, "built-in defaults"), s, width, height);
     MissionOptions o;
     o.pathway = pathway;
     MissionRunner runner(s, c, o, &ctx());
@@ -82,4 +82,4 @@ TEST_F(ClosedLoop, FlowGridReachesTheGoalFromTurnedSweepStarts) {
 }
 
 }  // namespace
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

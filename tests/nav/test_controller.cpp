@@ -27,10 +27,10 @@ class Rig {
     state_.odometry = pose;
   }
   // One frame at time t (captured then): a match of the goal at `goal` with `confidence`, or none.
-  daemon::MotorCommand step(int64_t t, std::optional<Pose2> goal = std::nullopt, double confidence = 1.0,
+  pipeline::MotorCommand step(int64_t t, std::optional<Pose2> goal = std::nullopt, double confidence = 1.0,
                             double residual = 0.0, double clear_ahead_m = -1.0, int freer_side = 0) {
     if (state_.sips == 0) odometry(Pose2{}, t);
-    daemon::MatchResult m;
+    pipeline::MatchResult m;
     m.clear_ahead_m = clear_ahead_m;
     m.freer_side = freer_side;
     m.stamp.t_ns = t;
@@ -72,7 +72,7 @@ ControllerParams creep() {
 
 // One default per parameter: the library's are the configuration's (mrnavd's and every harness's).
 TEST(GoToPose, DefaultsAreTheConfigurationsDefaults) {
-  const auto config = daemon::parse_config("", "empty.toml");
+  const auto config = pipeline::parse_config("", "empty.toml");
   EXPECT_TRUE(ControllerParams{} == controller_params(config));
   EXPECT_TRUE(ControllerParams{} == controller_params(config.for_pathway("depth-grid")));
   EXPECT_TRUE(ControllerParams{} == controller_params(config.for_pathway("lines")));
@@ -80,7 +80,7 @@ TEST(GoToPose, DefaultsAreTheConfigurationsDefaults) {
 
 // The flow-grid pathway's parameters, once 16 flow_* keys of [controller], are its table's built-in values.
 TEST(GoToPose, FlowGridParametersAreItsTablesDefaults) {
-  const ControllerParams p = controller_params(daemon::parse_config("", "empty.toml").for_pathway("flow-grid"));
+  const ControllerParams p = controller_params(pipeline::parse_config("", "empty.toml").for_pathway("flow-grid"));
   ControllerParams want;
   want.search_speed_mps = 0.2;
   want.min_confidence = 0.16;
@@ -540,7 +540,7 @@ TEST(GoToPose, StopsOnlyOnceANearMeasuredMatchConfirmsTheEstimate) {
   ASSERT_TRUE(r.tracker().has_goal());
   // At the goal: carried matches that agree count for the stop rule, but confirm nothing.
   const Pose2 there = goal * Pose2{0.0, 0.0, deg2rad(1.0)};
-  daemon::MotorCommand c;
+  pipeline::MotorCommand c;
   for (int i = 0; i < 3; ++i) c = at(r, there, goal, true);
   EXPECT_EQ(r.status().outcome, Outcome::Running);
   EXPECT_NEAR(c.v_mps, -0.1, 1e-12) << "backing up";

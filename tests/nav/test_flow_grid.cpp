@@ -23,7 +23,10 @@
 #include "mrnav/sim/scene.hpp"
 #include "test_support.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
+
+using harness::mission_config;
+using nav::Goal;
 namespace {
 
 class FlowGrid : public test::GpuTest {};
@@ -31,19 +34,19 @@ class FlowGrid : public test::GpuTest {};
 // Drives `poses` (0.1 s apart) through a GPU stage with the flow-grid extension, calling back with each
 // frame's outputs and the truth depth of every frame so far (index = frame id - 1).
 template <typename F>
-void drive(gpu::Context& ctx, const sim::Scenario& s, const daemon::DaemonConfig& c, const std::vector<Pose2>& poses,
+void drive(gpu::Context& ctx, const sim::Scenario& s, const pipeline::DaemonConfig& c, const std::vector<Pose2>& poses,
            F&& each) {
   const sim::Scene scene(s);
-  std::vector<std::unique_ptr<daemon::GpuExtension>> ex;
+  std::vector<std::unique_ptr<pipeline::GpuExtension>> ex;
   auto* fg = new FlowGridExtension(c);
   ex.emplace_back(fg);
-  daemon::GpuStage stage(ctx, c.pipeline.shape, c.camera.intrinsics, std::move(ex));
+  pipeline::GpuStage stage(ctx, c.pipeline.shape, c.camera.intrinsics, std::move(ex));
   const Intrinsics k = c.camera.intrinsics.scaled(c.pipeline.shape.width, c.pipeline.shape.height);
   sim::Renderer r(scene, k, {2, 1, s.noise, s.seed});
   sim::RenderedFrame rf;
   std::vector<ImageF> truth;
-  daemon::Frame f;
-  daemon::GpuOutput out;
+  pipeline::Frame f;
+  pipeline::GpuOutput out;
   robot::RobotState odometry;
   for (size_t i = 0; i < poses.size(); ++i) {
     r.render(sim::camera_pose(poses[i], s.camera.mount), uint64_t(i + 1), false, rf);
@@ -63,7 +66,7 @@ void drive(gpu::Context& ctx, const sim::Scenario& s, const daemon::DaemonConfig
 
 TEST_F(FlowGrid, MetricObstacleDepthAgreesWithTheTruth) {
   const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
-  const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 320, 240);
+  const pipeline::DaemonConfig c = mission_config(pipeline::parse_config("", "built-in defaults"), s, 320, 240);
   ASSERT_GT(c.ego.keyframe_m, 0.0);
   // 2.5 m before the goal, 3 cm per frame along the goal's heading: a keyframe every keyframe_m.
   std::vector<Pose2> poses;
@@ -71,7 +74,7 @@ TEST_F(FlowGrid, MetricObstacleDepthAgreesWithTheTruth) {
   std::vector<double> rel;
   size_t keyframes = 0, last_valid = 0;
   uint64_t previous_key = 1, depth_id = 0;
-  drive(ctx(), s, c, poses, [&](size_t i, const FlowGridExtension& fg, const daemon::GpuOutput& out,
+  drive(ctx(), s, c, poses, [&](size_t i, const FlowGridExtension& fg, const pipeline::GpuOutput& out,
                                 const std::vector<ImageF>& truth, const Intrinsics& k) {
     const FlowDepthOutput* fdp = out.output<FlowDepthOutput>();
     ASSERT_NE(fdp, nullptr) << "frame " << i;
@@ -119,14 +122,14 @@ TEST_F(FlowGrid, MetricObstacleDepthAgreesWithTheTruth) {
 
 TEST_F(FlowGrid, DepthCarriedThroughATurnInPlaceSaysHowFarItTurned) {
   const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
-  const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 320, 240);
+  const pipeline::DaemonConfig c = mission_config(pipeline::parse_config("", "built-in defaults"), s, 320, 240);
   // 0.6 m straight (3 cm per frame), then 30 degrees of turn in place, 2 per frame (a keyframe each).
   std::vector<Pose2> poses;
   const Pose2 start = s.robot.goal * Pose2{-2.5, 0.0, 0.0};
   for (int i = 0; i < 20; ++i) poses.push_back(start * Pose2{0.03 * i, 0.0, 0.0});
   for (int i = 1; i <= 15; ++i) poses.push_back(poses[19] * Pose2{0.0, 0.0, deg2rad(-2.0 * i)});
   double last_straight = -1.0, end_of_turn = -1.0;
-  drive(ctx(), s, c, poses, [&](size_t i, const FlowGridExtension& fg, const daemon::GpuOutput& out,
+  drive(ctx(), s, c, poses, [&](size_t i, const FlowGridExtension& fg, const pipeline::GpuOutput& out,
                                 const std::vector<ImageF>&, const Intrinsics&) {
     const FlowDepthOutput* fdp = out.output<FlowDepthOutput>();
     ASSERT_NE(fdp, nullptr) << "frame " << i;
@@ -154,13 +157,13 @@ TEST_F(FlowGrid, DepthCarriedThroughATurnInPlaceSaysHowFarItTurned) {
 // 1 m before lab-6m's goal, as optic-flow depth (the flow itself is tested above).
 TEST(FlowGridMatcher, MarksMatchesOfCarriedDepth) {
   const sim::Scenario s = sim::load_scenario(std::string(MRNAV_SOURCE_DIR) + "/config/scenarios/lab-6m.toml");
-  const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 320, 240);
+  const pipeline::DaemonConfig c = mission_config(pipeline::parse_config("", "built-in defaults"), s, 320, 240);
   const sim::Scene scene(s);
   const Intrinsics k = c.camera.intrinsics.scaled(80, 60);
   sim::Renderer r(scene, k, {1, 1, {}, s.seed});
   sim::RenderedFrame rf;
   r.render(sim::camera_pose(s.robot.goal * Pose2{-1.0, 0.0, 0.0}, s.camera.mount), 1, false, rf);
-  daemon::GpuOutput out;
+  pipeline::GpuOutput out;
   out.width = 320, out.height = 240;
   FlowDepthOutput& fd = out.output_of<FlowDepthOutput>();
   fd.depth_m = rf.depth;
@@ -183,7 +186,7 @@ TEST(FlowGridMatcher, MarksMatchesOfCarriedDepth) {
     fd.carried_m = k2.m;
     fd.carried_turn_rad = deg2rad(k2.deg);
     robot.sips = id, robot.t_ns = out.stamp.t_ns;
-    const daemon::MatchResult m = p.parts.matcher->match(out, robot);
+    const pipeline::MatchResult m = p.parts.matcher->match(out, robot);
     ASSERT_EQ(m.valid, k2.valid);
     EXPECT_EQ(m.carried, k2.carried);
     if (m.valid) {
@@ -193,4 +196,4 @@ TEST(FlowGridMatcher, MarksMatchesOfCarriedDepth) {
 }
 
 }  // namespace
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

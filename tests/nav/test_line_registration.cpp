@@ -10,7 +10,9 @@
 #include "mrnav/pathways/line_registration.hpp"
 #include "mrnav/sim/random.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
+
+using nav::EndDepths;
 namespace {
 
 Intrinsics camera(int w = 320, int h = 240) {
@@ -254,4 +256,4 @@ TEST(LineRegistrar, ChamferPeaksAtTheTruePose) {
 }
 
 }  // namespace
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

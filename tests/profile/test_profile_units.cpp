@@ -22,8 +22,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-daemon::Frame grey_frame(int w, int h, uint64_t id) {
-  daemon::Frame f;
+pipeline::Frame grey_frame(int w, int h, uint64_t id) {
+  pipeline::Frame f;
   f.shape(w, h, vision::PixelFormat::Grey, w);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) f.pixels[size_t(y * w + x)] = uint8_t((x * 5 + y * 3 + int(id) * 7) & 0xFF);
@@ -33,16 +33,16 @@ daemon::Frame grey_frame(int w, int h, uint64_t id) {
 
 // Marks a stage the GPU stage also marks ("pyramid", built because the marker says it reads it) and one
 // of its own, and times a part of collect().
-class Marker final : public daemon::GpuExtension {
+class Marker final : public pipeline::GpuExtension {
  public:
   const char* name() const override { return "marker"; }
   int pyramid_levels() const override { return 3; }
-  void setup(gpu::Context&, const std::vector<daemon::LevelSize>&, uint32_t) override {}
-  void record(gpu::CommandList& cmd, const daemon::GpuFrame&) override {
+  void setup(gpu::Context&, const std::vector<pipeline::LevelSize>&, uint32_t) override {}
+  void record(gpu::CommandList& cmd, const pipeline::GpuFrame&) override {
     cmd.mark("pyramid");
     cmd.mark("own");
   }
-  void collect(const daemon::GpuFrame&, daemon::GpuOutput& out) override {
+  void collect(const pipeline::GpuFrame&, pipeline::GpuOutput& out) override {
     const int64_t t = parts().begin();
     volatile double x = 0;
     for (int i = 0; i < 20000; ++i) x = x + std::sqrt(double(i));
@@ -55,10 +55,10 @@ class StageTimesTest : public test::GpuTest {};
 
 TEST_F(StageTimesTest, GpuStageReportsMarksHostPartsAndQualifiesRepeatedNames) {
   if (!ctx().has_timestamps()) GTEST_SKIP() << ctx().device_name() << " has no compute timestamps";
-  std::vector<std::unique_ptr<daemon::GpuExtension>> ext;
+  std::vector<std::unique_ptr<pipeline::GpuExtension>> ext;
   ext.push_back(std::make_unique<Marker>());
-  daemon::GpuStage stage(ctx(), daemon::PyramidShape{64, 48, 3, 0.5}, Intrinsics{}, std::move(ext));
-  daemon::GpuOutput out;
+  pipeline::GpuStage stage(ctx(), pipeline::PyramidShape{64, 48, 3, 0.5}, Intrinsics{}, std::move(ext));
+  pipeline::GpuOutput out;
   for (uint64_t i = 1; i <= 2; ++i) ASSERT_TRUE(stage.process(grey_frame(80, 60, i), out));
   std::vector<std::string> names;
   for (const auto& s : out.gpu_stages) names.emplace_back(s.name);
@@ -84,10 +84,10 @@ TEST_F(StageTimesTest, GpuStageReportsMarksHostPartsAndQualifiesRepeatedNames) {
   EXPECT_EQ(out.gpu_stages.size(), 6u);
 }
 
-class TimedMatcher final : public daemon::Matcher {
+class TimedMatcher final : public pipeline::Matcher {
  public:
   const char* name() const override { return "timed"; }
-  daemon::MatchResult match(const daemon::GpuOutput&, const robot::RobotState&) override {
+  pipeline::MatchResult match(const pipeline::GpuOutput&, const robot::RobotState&) override {
     const int64_t t = parts().begin();
     spin();
     parts().end("grid", t);
@@ -102,9 +102,9 @@ class TimedMatcher final : public daemon::Matcher {
 
 TEST(CpuStageTimes, MatcherPartsAreStagesOfTheirOwnAndTheMatcherIsTheRest) {
   MonotonicClock clock;
-  daemon::StageProfile profile;
-  daemon::CpuStage cpu(std::make_unique<TimedMatcher>(), std::make_unique<daemon::StandStill>(), clock, &profile);
-  daemon::GpuOutput out;
+  pipeline::StageProfile profile;
+  pipeline::CpuStage cpu(std::make_unique<TimedMatcher>(), std::make_unique<pipeline::StandStill>(), clock, &profile);
+  pipeline::GpuOutput out;
   robot::RobotState robot;
   const int64_t t0 = monotonic_ns();
   cpu.run(out, robot);
@@ -126,7 +126,7 @@ TEST(CpuStageTimes, MatcherPartsAreStagesOfTheirOwnAndTheMatcherIsTheRest) {
 }
 
 TEST(ScriptedDrive, DrivesTowardsTheGoalAndBackAndAlwaysMoves) {
-  const nav::ScriptedDrive d{Pose2{0, 0, 0}, Pose2{6, 0, 0}, 0.5, 1.0};  // 5 m out, 5 m back
+  const harness::ScriptedDrive d{Pose2{0, 0, 0}, Pose2{6, 0, 0}, 0.5, 1.0};  // 5 m out, 5 m back
   EXPECT_NEAR(d.pose(0).x, 0.0, 1e-12);
   EXPECT_NEAR(d.pose(10).x, 5.0, 1e-12);
   EXPECT_NEAR(d.pose(15).x, 2.5, 1e-12);
@@ -136,24 +136,24 @@ TEST(ScriptedDrive, DrivesTowardsTheGoalAndBackAndAlwaysMoves) {
     EXPECT_NEAR(d.pose(k).y, 0.0, 1e-12);
     EXPECT_GT(std::abs(d.pose(k + 1).x - d.pose(k).x), 0.49) << k;
   }
-  const nav::ScriptedDrive diag{Pose2{1, 1, 0.3}, Pose2{4, 5, 0.3}, 0.1, 1.0};
+  const harness::ScriptedDrive diag{Pose2{1, 1, 0.3}, Pose2{4, 5, 0.3}, 0.1, 1.0};
   EXPECT_NEAR(diag.pose(10).x, 1.0 + 0.6, 1e-9);
   EXPECT_NEAR(diag.pose(10).y, 1.0 + 0.8, 1e-9);
   EXPECT_NEAR(diag.pose(3).theta, std::atan2(4.0, 3.0), 1e-12);
 }
 
 TEST(DumpSelection, ListsAndPeriods) {
-  const auto a = nav::parse_dump_frames("0, 10,20");
+  const auto a = harness::parse_dump_frames("0, 10,20");
   EXPECT_EQ(a.frames, (std::vector<int64_t>{0, 10, 20}));
   EXPECT_TRUE(a.wants(10));
   EXPECT_FALSE(a.wants(11));
-  const auto b = nav::parse_dump_frames("every:5");
+  const auto b = harness::parse_dump_frames("every:5");
   EXPECT_TRUE(b.wants(0));
   EXPECT_TRUE(b.wants(15));
   EXPECT_FALSE(b.wants(16));
   for (const char* bad : {"", "x", "1,,2", "every:0", "every:", "-3"}) {
     try {
-      nav::parse_dump_frames(bad);
+      harness::parse_dump_frames(bad);
       ADD_FAILURE() << "'" << bad << "' accepted";
     } catch (const InputError& e) {
       EXPECT_NE(std::string(e.what()).find("--dump-frames"), std::string::npos) << e.what();
@@ -180,18 +180,18 @@ TEST(Pictures, GoalGridLandsAtTheRecoveredPose) {
     return n;
   };
   const cv::Vec3b yellow(0, 220, 255), cyan(255, 190, 0);  // BGR of the picture's RGB (255, 220, 0), (0, 190, 255)
-  nav::PictureInputs in;
+  pipeline::PictureInputs in;
   in.grid = &grid;
   in.goal_grid = &grid;
   in.goal_in_robot = Pose2{};
-  auto files = nav::write_pictures(dir / "same", 7, in);
+  auto files = harness::write_pictures(dir / "same", 7, in);
   ASSERT_EQ(files.size(), 1u);
   EXPECT_EQ(files[0].filename(), "00007-grid.png");
   const int s = std::clamp(800 / 40, 1, 8);
   EXPECT_EQ(count_colour(files[0], yellow), 20 * s * s);
   EXPECT_EQ(count_colour(files[0], cyan), 0);
   in.goal_in_robot = Pose2{-1.0, 0.0, 0.0};  // the goal lies 1 m behind: its wall at 2 m
-  files = nav::write_pictures(dir / "moved", 7, in);
+  files = harness::write_pictures(dir / "moved", 7, in);
   EXPECT_EQ(count_colour(files[0], yellow), 0);
   EXPECT_EQ(count_colour(files[0], cyan), 20 * s * s);
 }
@@ -204,7 +204,7 @@ TEST(Pictures, EveryPictureItsInputsAllow) {
   rho(0, 0) = 0.0f;
   match::LineSet lines{match::make_line(2, 2, 40, 2, 1), match::make_line(5, 5, 5, 30, 1)};
   const std::vector<match::LineCorrespondence> pairs{{1, 0, 1.0}};
-  nav::PictureInputs in;
+  pipeline::PictureInputs in;
   in.input = &grey;
   in.flow = &flow;
   in.translational_flow = &flow;
@@ -213,7 +213,7 @@ TEST(Pictures, EveryPictureItsInputsAllow) {
   in.goal_lines = &lines;
   in.correspondences = pairs;
   in.caption = "test";
-  const auto files = nav::write_pictures(test::scratch_dir(), 12, in);
+  const auto files = harness::write_pictures(test::scratch_dir(), 12, in);
   std::vector<std::string> names;
   for (const auto& f : files) {
     names.push_back(f.filename().string());
@@ -228,12 +228,12 @@ TEST(Pictures, EveryPictureItsInputsAllow) {
 // One run of the profiler in this process on the simulator at a small size: every stage reported a time,
 // the stages of a frame add up to no more than its time, and the validation layer saw nothing.
 TEST(Profiler, SimulatorRunReportsEveryStage) {
-  nav::ProfileOptions o;
+  harness::ProfileOptions o;
   o.source = std::string("sim:") + MRNAV_SOURCE_DIR + "/config/scenarios/lab-6m.toml";
   o.frames = 4, o.warmup = 2, o.blocks = 2;
   o.width = 160, o.height = 120;
-  nav::Profiler p(o);
-  const nav::ProfileReport r = p.run();
+  harness::Profiler p(o);
+  const harness::ProfileReport r = p.run();
   EXPECT_EQ(r.validation_errors, 0u);
   ASSERT_EQ(r.frames.size(), 4u);
   EXPECT_EQ(r.profiling.on_frames, 4);
@@ -275,15 +275,15 @@ TEST(Profiler, SimulatorRunReportsEveryStage) {
 // The line pathway: its matcher groups the lines itself (its own "lines" part, no "grid") and pictures
 // them with the goal's and the correspondences it found.
 TEST(Profiler, LinePathwayTimesItsLinesAndPicturesTheMatches) {
-  nav::ProfileOptions o;
+  harness::ProfileOptions o;
   o.source = std::string("sim:") + MRNAV_SOURCE_DIR + "/config/scenarios/lab-6m.toml";
   o.pathway = "lines";
   o.frames = 2, o.warmup = 1, o.overhead = false;
   o.width = 160, o.height = 120;
   o.dump_dir = test::scratch_dir();
-  o.dump = nav::parse_dump_frames("2");
-  nav::Profiler p(o);
-  const nav::ProfileReport r = p.run();
+  o.dump = harness::parse_dump_frames("2");
+  harness::Profiler p(o);
+  const harness::ProfileReport r = p.run();
   EXPECT_EQ(r.pathway, "lines");
   std::vector<std::string> names;
   for (const auto& s : r.stages) names.push_back(s.name);
@@ -299,22 +299,22 @@ TEST(Profiler, LinePathwayTimesItsLinesAndPicturesTheMatches) {
 
 // --flow: TV-L1 on every frame beside a pathway without it, timed by its marks, its flow pictured.
 TEST(Profiler, FlowOptionTimesTvL1AndPicturesTheFlow) {
-  nav::ProfileOptions o;
+  harness::ProfileOptions o;
   o.source = std::string("sim:") + MRNAV_SOURCE_DIR + "/config/scenarios/lab-6m.toml";
   o.pathway = "depth-grid";
   o.flow = true;
   o.frames = 2, o.warmup = 1, o.overhead = false;
   o.width = 96, o.height = 72;
   o.dump_dir = test::scratch_dir();
-  o.dump = nav::parse_dump_frames("2");
-  nav::Profiler p(o);
-  const nav::ProfileReport r = p.run();
+  o.dump = harness::parse_dump_frames("2");
+  harness::Profiler p(o);
+  const harness::ProfileReport r = p.run();
   EXPECT_EQ(r.validation_errors, 0u);
   // TV-L1's own "pyramid" (unqualified: the GPU stage builds none that the pathway does not read).
   for (const char* want : {"pyramid", "flow"}) {
-    const auto s = std::find_if(r.stages.begin(), r.stages.end(), [&](const nav::StageStats& x) { return x.name == want; });
+    const auto s = std::find_if(r.stages.begin(), r.stages.end(), [&](const harness::StageStats& x) { return x.name == want; });
     ASSERT_NE(s, r.stages.end()) << want;
-    EXPECT_EQ(s->kind, nav::StageKind::Gpu) << want;
+    EXPECT_EQ(s->kind, harness::StageKind::Gpu) << want;
     EXPECT_GT(s->gpu_ms.p50, 0.0) << want;
   }
   const cv::Mat flow = cv::imread((o.dump_dir / "00002-flow.png").string());

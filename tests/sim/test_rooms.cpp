@@ -15,7 +15,7 @@
 #include "mrnav/sim/scenario.hpp"
 #include "test_support.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
 namespace {
 
 constexpr uint64_t kRooms[] = {3, 4, 8};
@@ -25,7 +25,7 @@ class GeneratedRooms : public test::GpuTest {
   void expect_reached(uint64_t room, const std::string& pathway) {
     SCOPED_TRACE(testing::Message() << "room " << room << ", " << pathway);
     const sim::Scenario s = sim::parse_scenario(sim::generate_room(room), "generated room " + std::to_string(room));
-    const daemon::DaemonConfig c = mission_config(daemon::parse_config("", "built-in defaults"), s, 160, 120);
+    const pipeline::DaemonConfig c = mission_config(pipeline::parse_config("", "built-in defaults"), s, 160, 120);
     MissionOptions o;
     o.pathway = pathway;
     MissionRunner runner(s, c, o, &ctx());
@@ -45,4 +45,4 @@ TEST_F(GeneratedRooms, LinesReachTheGoal) {
 }
 
 }  // namespace
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

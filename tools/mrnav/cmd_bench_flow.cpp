@@ -202,7 +202,7 @@ struct Options {
   double gain = 0.9, vignette = 0.3;  // --part photometric: the change applied to each pair's second frame
 };
 
-// The flow-grid pathway's settings (config/mrnavd.toml [flow], nav::flow_params): the fast preset on
+// The flow-grid pathway's settings (config/mrnavd.toml [flow], pathways::flow_params): the fast preset on
 // raw grey levels with ten times the data weight.
 TvL1Params flow_grid_params() {
   TvL1Params p = TvL1Params::preset("fast");

@@ -200,12 +200,12 @@ std::vector<View> views_from_dir(const fs::path& dir, const Target& board, cv::S
 std::vector<View> views_from_v4l2(const std::string& path, const CalibrateOptions& o, const Target& board, cv::Size& size,
                                   int& images, double& fps) {
   MonotonicClock clock;
-  daemon::SourceOptions::V4l2 v4l2;
-  daemon::V4l2Source source(path, v4l2, daemon::make_kernel_v4l2(), clock);
+  pipeline::SourceOptions::V4l2 v4l2;
+  pipeline::V4l2Source source(path, v4l2, pipeline::make_kernel_v4l2(), clock);
   fps = v4l2.fps;
   spdlog::info("{}: show the {} board from different angles and distances; {} views wanted", source.describe(),
                board.describe(), o.views);
-  daemon::Frame frame;
+  pipeline::Frame frame;
   std::vector<View> views;
   const int64_t start = clock.now_ns();
   int64_t last_view = 0;
@@ -214,10 +214,10 @@ std::vector<View> views_from_v4l2(const std::string& path, const CalibrateOption
       throw Error(fmt::format("{}: {} of {} views after {} s; the board was not found often enough", path,
                               views.size(), o.views, o.timeout));
     const auto r = source.capture(frame, 200);
-    if (r.status == daemon::CaptureStatus::Timeout) continue;
-    if (r.status != daemon::CaptureStatus::Frame) {
+    if (r.status == pipeline::CaptureStatus::Timeout) continue;
+    if (r.status != pipeline::CaptureStatus::Frame) {
       spdlog::warn("{}", r.message);
-      if (r.status == daemon::CaptureStatus::End) break;
+      if (r.status == pipeline::CaptureStatus::End) break;
       continue;
     }
     ++images;

@@ -153,15 +153,15 @@ int run(const Options& o) {
   }
   if (!o.dump.empty()) {
     // Frame 0: the first image and the flow from it; frame 1: the second image.
-    nav::PictureInputs first;
+    pipeline::PictureInputs first;
     first.input = &a;
     first.flow = &flow;
     first.caption = fmt::format("{} preset, {}", preset, device);
-    nav::write_pictures(o.dump, 0, first);
-    nav::PictureInputs second;
+    harness::write_pictures(o.dump, 0, first);
+    pipeline::PictureInputs second;
     second.input = &b;
     second.caption = first.caption;
-    nav::write_pictures(o.dump, 1, second);
+    harness::write_pictures(o.dump, 1, second);
   }
   std::optional<vision::ref::Epe> epe;
   if (truth) epe = vision::ref::end_point_error(flow, *truth);

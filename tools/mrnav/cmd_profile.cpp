@@ -14,7 +14,7 @@ namespace mrnav::cli {
 namespace {
 
 struct Args {
-  nav::ProfileOptions o;
+  harness::ProfileOptions o;
   std::string size = "320x240", csv, plot, dump, dump_frames, config, goal;
   bool json = false, no_timestamps = false, no_overhead = false;
 };
@@ -32,7 +32,7 @@ Runner setup(CLI::App& cmd) {
       ->check(CLI::IsMember(vision::TvL1Params::preset_names()))
       ->capture_default_str();
   cmd.add_option("--pathway", a->o.pathway, "flow-grid, depth-grid or lines (default: flow-grid where built, else depth-grid)")
-      ->check(CLI::IsMember(nav::kPathways));
+      ->check(CLI::IsMember(pathways::kPathways));
   cmd.add_option("--config", a->config, "mrnavd configuration (default: the built-in defaults)");
   cmd.add_option("--goal", a->goal, "Goal file (default: on sim, recorded at the scenario's goal; else none)");
   cmd.add_option("--speed", a->o.speed_mps, "sim: speed of the scripted drive, m/s")->capture_default_str();
@@ -50,7 +50,7 @@ Runner setup(CLI::App& cmd) {
     std::smatch m;
     if (!std::regex_match(a->size, m, std::regex(R"((\d{1,5})x(\d{1,5}))")))
       throw InputError(fmt::format("--size '{}': expected WxH, e.g. 320x240", a->size));
-    nav::ProfileOptions o = a->o;
+    harness::ProfileOptions o = a->o;
     o.width = std::stoi(m[1]), o.height = std::stoi(m[2]);
     o.config_file = a->config;
     o.goal_file = a->goal;
@@ -58,13 +58,13 @@ Runner setup(CLI::App& cmd) {
     o.overhead = !a->no_overhead;
     o.dump_dir = a->dump;
     if (!a->dump_frames.empty() && a->dump.empty()) throw InputError("--dump-frames needs --dump DIR");
-    if (!a->dump.empty()) o.dump = nav::parse_dump_frames(a->dump_frames.empty() ? "every:10" : a->dump_frames);
-    nav::Profiler profiler(o);
-    const nav::ProfileReport r = profiler.run();
-    if (!a->csv.empty()) nav::write_csv(a->csv, r);
-    if (!a->plot.empty()) nav::write_plot(a->plot, r);
-    if (a->json) print_json(nav::to_json(r));
-    else fmt::print("{}", nav::format_table(r));
+    if (!a->dump.empty()) o.dump = harness::parse_dump_frames(a->dump_frames.empty() ? "every:10" : a->dump_frames);
+    harness::Profiler profiler(o);
+    const harness::ProfileReport r = profiler.run();
+    if (!a->csv.empty()) harness::write_csv(a->csv, r);
+    if (!a->plot.empty()) harness::write_plot(a->plot, r);
+    if (a->json) print_json(harness::to_json(r));
+    else fmt::print("{}", harness::format_table(r));
     return kExitOk;
   };
 }

@@ -78,7 +78,7 @@ Runner setup(CLI::App& cmd) {
     for (size_t p = 0; p <= a->pathways.size();) {
       const size_t q = std::min(a->pathways.find(',', p), a->pathways.size());
       pathways.push_back(a->pathways.substr(p, q - p));
-      nav::check_pathway(pathways.back());
+      pathways::check_pathway(pathways.back());
       p = q + 1;
     }
     int w = 0, h = 0;
@@ -90,7 +90,7 @@ Runner setup(CLI::App& cmd) {
     }
     const fs::path dir = a->out.empty() ? fs::temp_directory_path() / fmt::format("mrnav-advice-{}", ::getpid()) : fs::path(a->out);
     fs::create_directories(dir);
-    const daemon::DaemonConfig base = daemon::parse_config("", "built-in defaults");
+    const pipeline::DaemonConfig base = pipeline::parse_config("", "built-in defaults");
     gpu::ContextOptions o;
     o.device_name = base.gpu.device;
     gpu::Context ctx(o);
@@ -100,15 +100,15 @@ Runner setup(CLI::App& cmd) {
       std::vector<double> pos;
       for (const std::string& file : a->scenarios) {
         const sim::Scenario s = sim::load_scenario(file);
-        const daemon::DaemonConfig c = nav::mission_config(base, s, w, h);
+        const pipeline::DaemonConfig c = harness::mission_config(base, s, w, h);
         for (uint64_t seed = first; seed <= last; ++seed) {
           const fs::path advice = dir / fmt::format("{}-{}.json", fs::path(file).stem().string(), seed);
           write_advice(advice, nav::sketch_scenario(s, seed, n));
-          nav::MissionOptions mo;
+          harness::MissionOptions mo;
           mo.pathway = pathway;
           mo.goal_file = advice;
-          nav::MissionRunner runner(s, c, mo, &ctx);
-          const nav::MissionResult r = runner.run(s.robot.start);
+          harness::MissionRunner runner(s, c, mo, &ctx);
+          const harness::MissionResult r = runner.run(s.robot.start);
           ++runs, reached += r.reached;
           pos.push_back(r.position_error_m);
           if (!a->json)

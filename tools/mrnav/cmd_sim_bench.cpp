@@ -35,7 +35,7 @@ namespace fs = std::filesystem;
 namespace {
 
 // Starts beyond a room's own: up to this far from it, and this far off its heading, drawn from the room
-// seed (nav::sweep_starts), so that every run of the benchmark uses the same ones.
+// seed (harness::sweep_starts), so that every run of the benchmark uses the same ones.
 constexpr double kStartRadiusM = 0.5;
 constexpr double kStartHeadingDeg = 15.0;
 
@@ -156,8 +156,8 @@ int run_room_bench(const RoomBenchArgs& a) {
   if (a.starts < 1 || a.starts > 100) throw InputError(fmt::format("--starts {}: expected 1 to 100", a.starts));
   if (a.jobs < 1 || a.jobs > 64) throw InputError(fmt::format("--jobs {}: expected 1 to 64", a.jobs));
   std::vector<std::string> pathways;
-  if (a.pathway == "all") pathways = nav::kPathways;
-  else nav::check_pathway(a.pathway), pathways = {a.pathway};
+  if (a.pathway == "all") pathways = pathways::kPathways;
+  else pathways::check_pathway(a.pathway), pathways = {a.pathway};
   const sim::RoomStyle style = sim::room_style(a.style);
   const std::string exe = fs::read_symlink("/proc/self/exe").string();
 
@@ -175,7 +175,7 @@ int run_room_bench(const RoomBenchArgs& a) {
     const sim::Scenario s = sim::load_scenario(file);
     std::vector<Pose2> starts{s.robot.start};
     if (a.starts > 1) {
-      const auto more = nav::sweep_starts(s, a.starts - 1, kStartRadiusM, kStartHeadingDeg, room);
+      const auto more = harness::sweep_starts(s, a.starts - 1, kStartRadiusM, kStartHeadingDeg, room);
       starts.insert(starts.end(), more.begin(), more.end());
     }
     const bool noisy = s.noise.image_sigma > 0 || s.noise.vignetting > 0 || s.noise.brightness > 0 ||

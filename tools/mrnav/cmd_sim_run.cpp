@@ -51,15 +51,15 @@ void add_mission_options(CLI::App& cmd, MissionArgs& a) {
 
 struct Prepared {
   sim::Scenario scenario;
-  daemon::DaemonConfig config;
-  nav::MissionOptions options;
+  pipeline::DaemonConfig config;
+  harness::MissionOptions options;
 };
 
 Prepared prepare(const MissionArgs& a) {
   Prepared p;
-  nav::check_pathway(a.pathway);
+  pathways::check_pathway(a.pathway);
   p.scenario = sim::load_scenario(a.scenario);
-  daemon::DaemonConfig base = a.config.empty() ? daemon::parse_config("", "built-in defaults") : daemon::load_config(a.config);
+  pipeline::DaemonConfig base = a.config.empty() ? pipeline::parse_config("", "built-in defaults") : pipeline::load_config(a.config);
   int w = 0, h = 0;
   if (!a.size.empty()) {
     std::smatch m;
@@ -68,7 +68,7 @@ Prepared prepare(const MissionArgs& a) {
     w = std::stoi(m[1]), h = std::stoi(m[2]);
     if (w < 16 || h < 16 || w > 4096 || h > 4096) throw InputError(fmt::format("--size '{}': width and height must be 16 to 4096", a.size));
   }
-  p.config = nav::mission_config(std::move(base), p.scenario, w, h);
+  p.config = harness::mission_config(std::move(base), p.scenario, w, h);
   if (!(a.fps > 0 && a.fps <= 1000)) throw InputError(fmt::format("--fps {}: expected (0, 1000]", a.fps));
   if (!(a.latency >= 0 && a.latency <= 5)) throw InputError(fmt::format("--latency {}: expected [0, 5] s", a.latency));
   p.options.pathway = a.pathway;
@@ -84,7 +84,7 @@ Prepared prepare(const MissionArgs& a) {
   return p;
 }
 
-nlohmann::json result_json(const nav::MissionResult& r) {
+nlohmann::json result_json(const harness::MissionResult& r) {
   return {{"reached", r.reached},
           {"stopped", r.stopped},
           {"pathway", r.pathway},
@@ -105,7 +105,7 @@ nlohmann::json result_json(const nav::MissionResult& r) {
           {"cpu_ms_per_frame", r.cpu_ms_per_frame}};
 }
 
-std::string outcome_line(const nav::MissionResult& r) {
+std::string outcome_line(const harness::MissionResult& r) {
   if (r.reached)
     return fmt::format("goal reached in {:.1f} s: position error {:.2f} m, heading error {:.1f} deg", r.sim_time_s,
                        r.position_error_m, r.heading_error_deg);
@@ -137,9 +137,9 @@ Runner setup_run(CLI::App& cmd) {
   return [a] {
     Prepared p = prepare(*a);
     const Pose2 start = parse_pose(a->start, "--start").value_or(p.scenario.robot.start);
-    nav::MissionRunner runner(p.scenario, p.config, p.options);
-    const nav::MissionResult r = runner.run(start, a->dump);
-    if (!a->plot.empty()) nav::plot_mission(a->plot, p.scenario, r);
+    harness::MissionRunner runner(p.scenario, p.config, p.options);
+    const harness::MissionResult r = runner.run(start, a->dump);
+    if (!a->plot.empty()) harness::plot_mission(a->plot, p.scenario, r);
     if (a->json) {
       nlohmann::json j = result_json(r);
       j["scenario"] = a->scenario;
@@ -185,15 +185,15 @@ Runner setup_sweep(CLI::App& cmd) {
       if (k < 1 || k > a->starts) throw InputError(fmt::format("--run {}: expected 1 to --starts ({})", k, a->starts));
     if (!a->dump.empty() && a->only.empty()) throw InputError("--dump: needs --run K (the runs whose frames to write)");
     Prepared p = prepare(*a);
-    const auto starts = nav::sweep_starts(p.scenario, a->starts, a->radius, a->heading, a->seed);
+    const auto starts = harness::sweep_starts(p.scenario, a->starts, a->radius, a->heading, a->seed);
     if (int(starts.size()) < a->starts)
       throw InputError(fmt::format("--starts {}: only {} collision-free starts found within {} m", a->starts,
                                    starts.size(), a->radius));
     std::vector<int> numbers = a->only;  // 1-based, in the order given
     if (numbers.empty())
       for (int k = 1; k <= a->starts; ++k) numbers.push_back(k);
-    nav::MissionRunner runner(p.scenario, p.config, p.options);
-    std::vector<nav::MissionResult> runs;
+    harness::MissionRunner runner(p.scenario, p.config, p.options);
+    std::vector<harness::MissionResult> runs;
     nlohmann::json jruns = nlohmann::json::array();
     for (const int k : numbers) {
       const std::filesystem::path dump = a->dump.empty() ? std::filesystem::path() : std::filesystem::path(a->dump) / fmt::format("run-{}", k);
@@ -216,7 +216,7 @@ Runner setup_sweep(CLI::App& cmd) {
     const double rate = double(reached) / double(runs.size());
     const double med_pos = stats::median(pos), med_head = stats::median(head);
     const double p90_pos = stats::percentile(pos, 90), max_pos = *std::max_element(pos.begin(), pos.end());
-    if (!a->plot.empty()) nav::plot_sweep(a->plot, p.scenario, runs);
+    if (!a->plot.empty()) harness::plot_sweep(a->plot, p.scenario, runs);
     if (a->json) {
       nlohmann::json j{{"scenario", a->scenario},
                        {"pathway", a->pathway},

@@ -23,7 +23,7 @@ int main(int argc, char** argv) {
   CLI::App app{"mrnavd: primate-inspired navigation daemon (optic flow and mental rotation) for a Pioneer 3"};
   std::string config_path = MRNAVD_DEFAULT_CONFIG;
   std::string check_path;
-  daemon::Overrides o;
+  pipeline::Overrides o;
   std::string serial, source, goal, level, record_goal, state_dir;
   bool confirm_motors = false, config_reference = false;
   int baud = 0;
@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
     return kExitUsage;
   }
   if (config_reference) {
-    std::fputs(daemon::config_reference().c_str(), stdout);
+    std::fputs(pipeline::config_reference().c_str(), stdout);
     return kExitOk;
   }
   if (!serial.empty() || app.count("--serial")) o.serial = serial;
@@ -69,19 +69,19 @@ int main(int argc, char** argv) {
   try {
     log::init(o.log_level.value_or("info"));
     if (!check_path.empty()) {
-      auto config = daemon::load_config(check_path);
-      daemon::apply_overrides(config, o);
+      auto config = pipeline::load_config(check_path);
+      pipeline::apply_overrides(config, o);
       std::printf("%s: ok\n", check_path.c_str());
       return kExitOk;
     }
-    auto config = daemon::load_config(config_path);
-    daemon::apply_overrides(config, o);
+    auto config = pipeline::load_config(config_path);
+    pipeline::apply_overrides(config, o);
     log::set_level(config.log.level);
     MonotonicClock clock;
     if (confirm_motors) {
-      const auto dir = daemon::state_dir(config);
+      const auto dir = pipeline::state_dir(config);
       if (dir.empty()) throw InputError("--confirm-motors: no state directory (robot.state_dir, --state-dir or $STATE_DIRECTORY)");
-      const auto marker = daemon::motors_marker(dir);
+      const auto marker = pipeline::motors_marker(dir);
       std::error_code ec;
       if (!std::filesystem::remove(marker, ec)) {
         if (ec) throw Error(fmt::format("--confirm-motors: cannot remove {}: {}", marker.string(), ec.message()));
@@ -92,13 +92,13 @@ int main(int argc, char** argv) {
       return kExitOk;
     }
     if (!record_goal.empty()) {
-      const nav::Goal g = nav::record_goal(config, clock);
+      const nav::Goal g = pathways::record_goal(config, clock);
       nav::save_goal(record_goal, g);
       std::printf("mrnavd: goal recorded in %s: %s\n", record_goal.c_str(), g.pathways().c_str());
       return kExitOk;
     }
     // --goal FILE drives with pipeline.pathway's matcher and controller; without, the robot stands still.
-    daemon::Pathway pathway = config.goal.file.empty() ? daemon::Pathway{} : nav::pathway_for_goal(config);
+    pipeline::Pathway pathway = config.goal.file.empty() ? pipeline::Pathway{} : pathways::pathway_for_goal(config);
     daemon::Daemon d(std::move(config), clock, std::move(pathway));
     return d.run();
   } catch (const Error& e) {

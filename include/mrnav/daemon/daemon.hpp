@@ -65,9 +65,9 @@ class Daemon {
  public:
   // Setup: throws InputError (bad config, device or path; exit 2) or Error (the GPU, the source or the
   // robot failed; exit 1). Returns with the robot synced and READY sent to systemd. `pathway`: the
-  // stages the frame step plugs in (mrnavd: nav::pathway_for_goal with a goal); without a matcher the
+  // stages the frame step plugs in (mrnavd: pathways::pathway_for_goal with a goal); without a matcher the
   // robot stands still.
-  Daemon(DaemonConfig config, const Clock& clock, Pathway pathway = {});
+  Daemon(pipeline::DaemonConfig config, const Clock& clock, pipeline::Pathway pathway = {});
   ~Daemon();
   Daemon(const Daemon&) = delete;
   Daemon& operator=(const Daemon&) = delete;
@@ -78,7 +78,7 @@ class Daemon {
   // Ends run() with this reason (any thread).
   void request_stop(const std::string& why, int exit_status);
 
-  const StageProfile& profile() const { return profile_; }
+  const pipeline::StageProfile& profile() const { return profile_; }
 
  private:
   void capture_loop();
@@ -87,30 +87,30 @@ class Daemon {
   void guarded(const char* name, void (Daemon::*body)());
   void fatal(const std::string& why);
   bool threads_healthy(int64_t now, std::string& stalled) const;
-  void record_gpu_stages(const GpuOutput& out, double cpu_ms);
+  void record_gpu_stages(const pipeline::GpuOutput& out, double cpu_ms);
   const std::string& gpu_stage_name(const char* mark);
 
-  DaemonConfig config_;
+  pipeline::DaemonConfig config_;
   const Clock& clock_;
-  StageProfile profile_;
+  pipeline::StageProfile profile_;
   std::unique_ptr<gpu::Context> gpu_ctx_;
-  std::unique_ptr<FrameStep> step_;
-  std::unique_ptr<FrameSource> source_;
+  std::unique_ptr<pipeline::FrameStep> step_;
+  std::unique_ptr<pipeline::FrameSource> source_;
   std::unique_ptr<robot::Pioneer> robot_;
 
-  IndexQueue frame_queue_;
-  std::vector<Frame> frames_;
-  IndexQueue output_queue_;
-  std::vector<GpuOutput> outputs_;
-  Latest<MotorCommand> commands_;
-  Latest<robot::RobotState> odometry_;
-  Latest<robot::RobotState> gpu_odometry_;  // the same, read by the GPU thread
-  Latest<robot::RobotState> main_state_;    // the same, read by the main thread (summary line)
-  Latest<robot::Pioneer::Counters> robot_counters_;  // the driver's counters, read by the main thread
-  LogQueue motor_log_;                      // the motor thread's log lines, drained by the main thread
-  Waker gpu_waker_, matcher_waker_, motor_waker_;
-  std::unique_ptr<MotorLoop> motor_loop_;
-  std::unique_ptr<MotorThread> motor_thread_;
+  pipeline::IndexQueue frame_queue_;
+  std::vector<pipeline::Frame> frames_;
+  pipeline::IndexQueue output_queue_;
+  std::vector<pipeline::GpuOutput> outputs_;
+  pipeline::Latest<pipeline::MotorCommand> commands_;
+  pipeline::Latest<robot::RobotState> odometry_;
+  pipeline::Latest<robot::RobotState> gpu_odometry_;  // the same, read by the GPU thread
+  pipeline::Latest<robot::RobotState> main_state_;    // the same, read by the main thread (summary line)
+  pipeline::Latest<robot::Pioneer::Counters> robot_counters_;  // the driver's counters, read by the main thread
+  pipeline::LogQueue motor_log_;                      // the motor thread's log lines, drained by the main thread
+  pipeline::Waker gpu_waker_, matcher_waker_, motor_waker_;
+  std::unique_ptr<pipeline::MotorLoop> motor_loop_;
+  std::unique_ptr<pipeline::MotorThread> motor_thread_;
 
   // The motors marker (robot.state_dir): armed_ when this run enabled the motors and wrote it (a clean
   // exit removes it); held_ when an earlier run left it, so the motors stay disabled until SIGUSR2.

@@ -4,13 +4,13 @@
 // the same result, on a loaded machine or an idle one).
 //
 //   world     sim::SimPioneer (PioneerServer, DiffDrive, collisions) on a REAL pseudo-terminal
-//   robot     robot::Pioneer (the driver) on that pty + daemon::MotorLoop (stale-command stop, pulses,
+//   robot     robot::Pioneer (the driver) on that pty + pipeline::MotorLoop (stale-command stop, pulses,
 //             clamping), odometry published through Latest<RobotState> as in mrnavd
 //   camera    sim::Renderer at the robot's true pose at capture time, grey at the working size; for the
 //             depth-grid pathway the depth through KinectDepthModel (metres -> 11-bit raw -> the Kinect
 //             source's table), as Frame::depth_m
-//   pipeline  daemon::GpuStage (convert, pyramid, the pathway's GPU extensions) at capture time, then
-//             daemon::CpuStage (matcher, controller) `latency` later, on the odometry known then; the
+//   pipeline  pipeline::GpuStage (convert, pyramid, the pathway's GPU extensions) at capture time, then
+//             pipeline::CpuStage (matcher, controller) `latency` later, on the odometry known then; the
 //             command goes through Latest<MotorCommand> to the motor loop
 //
 // Each tick of simulated time (tick_s): the client's new bytes are delivered to the simulated robot
@@ -44,7 +44,7 @@ namespace mrnav::sim {
 class Scene;
 }
 
-namespace mrnav::nav {
+namespace mrnav::harness {
 
 struct MissionOptions {
   std::string pathway = "depth-grid";
@@ -93,14 +93,14 @@ class MissionRunner {
  public:
   // Setup: the scene (textures), the GPU (ctx, or its own from config.gpu / $MRNAV_DEVICE), the goal
   // (loaded, or recorded at the scenario's goal pose). Throws InputError / Error.
-  MissionRunner(const sim::Scenario& scenario, const daemon::DaemonConfig& config, const MissionOptions& options,
+  MissionRunner(const sim::Scenario& scenario, const pipeline::DaemonConfig& config, const MissionOptions& options,
                 gpu::Context* ctx = nullptr);
   ~MissionRunner();
   MissionRunner(const MissionRunner&) = delete;
   MissionRunner& operator=(const MissionRunner&) = delete;
 
-  const Goal& goal() const { return goal_; }
-  const daemon::DaemonConfig& config() const { return config_; }
+  const nav::Goal& goal() const { return goal_; }
+  const pipeline::DaemonConfig& config() const { return config_; }
   // One mission from `start` (world). Throws Error when the simulated robot cannot be reached over the pty.
   // With `dump_dir`: its per-frame log (frames.csv) and every dump_every-th frame's pictures
   // (harness/pictures.hpp) go there.
@@ -108,17 +108,17 @@ class MissionRunner {
 
  private:
   sim::Scenario scenario_;
-  daemon::DaemonConfig config_;
+  pipeline::DaemonConfig config_;
   MissionOptions options_;
   std::unique_ptr<gpu::Context> own_ctx_;
   gpu::Context* ctx_;
   std::unique_ptr<sim::Scene> scene_;
-  Goal goal_;
+  nav::Goal goal_;
 };
 
 // The daemon configuration a mission uses: `config` with the scenario's camera (intrinsics at the
 // scenario's size, mount) and the working size (0: config's).
-daemon::DaemonConfig mission_config(daemon::DaemonConfig config, const sim::Scenario& scenario, int width = 0,
+pipeline::DaemonConfig mission_config(pipeline::DaemonConfig config, const sim::Scenario& scenario, int width = 0,
                                     int height = 0);
 
 // Seeded start poses around the scenario's start: offsets uniform in a disc of radius_m and in
@@ -131,4 +131,4 @@ void plot_mission(const std::filesystem::path& png, const sim::Scenario& scenari
 // Several missions on one plan (a sweep): every path, its start and end, coloured by outcome.
 void plot_sweep(const std::filesystem::path& png, const sim::Scenario& scenario, const std::vector<MissionResult>& runs);
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

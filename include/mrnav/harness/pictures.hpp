@@ -27,12 +27,12 @@
 #include "mrnav/pipeline/frame_step.hpp"
 #include "mrnav/pipeline/pictured.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
 
-using daemon::PictureInputs;
-using daemon::Pictured;
+using pipeline::PictureInputs;
+using pipeline::Pictured;
 
-using daemon::inverse_of_depth;
+using pipeline::inverse_of_depth;
 
 // Writes the pictures the inputs allow into `dir` (created if missing); returns the files written.
 // Throws Error when the folder or a file cannot be written.
@@ -49,4 +49,4 @@ struct DumpSelection {
 // "0,10,20" (a list of frame numbers) or "every:N". Throws InputError naming `option` and the text.
 DumpSelection parse_dump_frames(const std::string& text, const char* option = "--dump-frames");
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

@@ -6,14 +6,14 @@
 //            start towards the goal and back, so that it always translates: optic-flow depth needs
 //            motion), odometry exact; or any daemon source (dir:, v4l2:, kinect:) opened as mrnavd
 //            opens it (dir: unpaced). The source is not part of the frame's time.
-//   GPU      daemon::GpuStage with the pathway's GPU extensions, the line pixels (FlfExtension) and, with
+//   GPU      pipeline::GpuStage with the pathway's GPU extensions, the line pixels (FlfExtension) and, with
 //            `flow`, TV-L1 on level 0 (a pathway without optic flow; the flow is only pictured): the
 //            GPU time of every cmd.mark() (timestamps), the host's CPU time ("upload", "record", the
 //            extensions' own parts, "collect"); every frame is a flow-grid keyframe (ego.keyframe_*
 //            off): the cost of a frame that runs the flow, egomotion and depth, the worst case
 //   CPU      "lines" (FLF grouping: the line representation, built beside the grid pathways' own as the
 //            paper's parallel pathways; the line pathway's matcher groups them itself and reports it),
-//            then daemon::CpuStage: the matcher's own parts ("grid"), "matcher", "controller"
+//            then pipeline::CpuStage: the matcher's own parts ("grid"), "matcher", "controller"
 //   command  the motor command, computed and not sent (on sim the robot follows the script)
 // Without a goal (dir:/v4l2: without --goal) the matcher and controller are not run, and reported so.
 //
@@ -46,7 +46,7 @@
 #include "mrnav/pipeline/stage_profile.hpp"
 #include "mrnav/harness/pictures.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::harness {
 
 inline const char* const kDefaultProfileSource = "sim:config/scenarios/lab-6m.toml";
 
@@ -86,7 +86,7 @@ const char* to_string(StageKind k);
 struct StageStats {
   std::string name;
   StageKind kind = StageKind::Cpu;
-  daemon::Percentiles gpu_ms, cpu_ms;
+  pipeline::Percentiles gpu_ms, cpu_ms;
   bool has_gpu = false, has_cpu = false;
   double mean_ms = 0.0;  // its share of the frame time, per measured frame
   int frames = 0;        // measured frames it ran in
@@ -125,7 +125,7 @@ struct ProfileReport {
   std::vector<std::string> not_run;     // "matcher: no goal (...)"
   std::vector<FrameRecord> frames;      // measured frames, profiling on
   std::vector<StageSample> samples;
-  daemon::Percentiles frame_ms, latency_ms;
+  pipeline::Percentiles frame_ms, latency_ms;
   double frame_mean_ms = 0.0;
   double sum_of_stages_ms = 0.0;        // the stages' mean shares added up
   double unaccounted_ms = 0.0;          // frame_mean_ms - sum_of_stages_ms
@@ -173,4 +173,4 @@ void write_csv(const std::filesystem::path& path, const ProfileReport& r);
 // Per-stage stacked bar (mean share, and p50 to p99) and the frame-time timeline, one PNG.
 void write_plot(const std::filesystem::path& path, const ProfileReport& r);
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::harness

@@ -14,7 +14,7 @@
 // Between matches, goal_in_robot(now) = odometry(now)^-1 * goal_odom. The pathway's matcher reads the
 // same prediction to centre its search.
 //
-// GoToPoseController (a daemon::Controller): the polar go-to-pose law of Astolfi / Siegwart and
+// GoToPoseController (a pipeline::Controller): the polar go-to-pose law of Astolfi / Siegwart and
 // Nourbakhsh on the tracked goal,
 //   rho = |p|, alpha = atan2(p_y, p_x), beta = dpsi - alpha,
 //   v = k_rho rho cos(alpha), omega = k_alpha alpha - k_beta beta   (k_beta > 0 here: the textbook's
@@ -122,7 +122,7 @@ struct ControllerParams {
 
 // The [controller] section and matcher.min_confidence of the daemon's configuration (of a pathway's:
 // pass config.for_pathway(name)).
-ControllerParams controller_params(const daemon::DaemonConfig& config);
+ControllerParams controller_params(const pipeline::DaemonConfig& config);
 
 class GoalTracker {
  public:
@@ -196,14 +196,14 @@ struct ControllerStatus {
   int blocked_frames = 0;      // updates whose forward motion the obstacle stop held back
 };
 
-class GoToPoseController final : public daemon::Controller {
+class GoToPoseController final : public pipeline::Controller {
  public:
   // goal_residual: the representation's residual at the goal itself (a re-capture of the goal view
   // matched against the goal), NaN when unknown (the residual rule is then off).
   GoToPoseController(const ControllerParams& params, std::shared_ptr<GoalTracker> tracker,
                      double goal_residual = std::numeric_limits<double>::quiet_NaN());
   const char* name() const override { return "go-to-pose"; }
-  daemon::MotorCommand update(const daemon::MatchResult& match, const robot::RobotState& robot, int64_t now_ns) override;
+  pipeline::MotorCommand update(const pipeline::MatchResult& match, const robot::RobotState& robot, int64_t now_ns) override;
 
   const ControllerStatus& status() const { return status_; }
   const ControllerParams& params() const { return params_; }
@@ -211,9 +211,9 @@ class GoToPoseController final : public daemon::Controller {
  private:
   void finish(Outcome o, std::string reason);
   // The command before the obstacle stop.
-  daemon::MotorCommand drive(const daemon::MatchResult& match, int64_t now_ns);
+  pipeline::MotorCommand drive(const pipeline::MatchResult& match, int64_t now_ns);
   // The free path ahead now: the last grid's reading less the odometry driven since (+inf: none).
-  double clear_ahead_now(const daemon::MatchResult& match, int64_t now_ns);
+  double clear_ahead_now(const pipeline::MatchResult& match, int64_t now_ns);
   static constexpr double kObstacleTurnRad = 20.0 * kPi / 180.0;
   // The polar law with its wrapper for a goal at `g` in the robot frame.
   void command_for(const Pose2& g, double speed_factor, double& v, double& w);

@@ -25,7 +25,7 @@
 // pair whose motion is too weak (standing still, turning in place) keeps the fused depth, propagated by
 // the motion.
 //
-// Contract: a daemon::GpuExtension, used by the GPU thread only. record() records the flow into the
+// Contract: a pipeline::GpuExtension, used by the GPU thread only. record() records the flow into the
 // frame's command buffer; collect() (after the fence) runs the egomotion and depth stage on that flow in
 // place (no download; no image pyramids: the gradient estimate is off), which submits and waits on the
 // same queue (it needs a CPU solve per pass), and fills the outputs. Nothing is
@@ -39,31 +39,31 @@
 #include "mrnav/pipeline/pictured.hpp"
 #include "mrnav/vision/tvl1_params.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
 
 // The daemon config's [flow] table as TV-L1 parameters: the preset, then every key given.
-vision::TvL1Params flow_params(const daemon::DaemonConfig& config);
+vision::TvL1Params flow_params(const pipeline::DaemonConfig& config);
 
 // What the extension hands the grid matcher for one frame (GpuOutput::output<FlowDepthOutput>()).
-struct FlowDepthOutput final : daemon::ExtensionOutput {
+struct FlowDepthOutput final : pipeline::ExtensionOutput {
   ImageF depth_m;              // low-resolution metric depth from optic flow (0 = unknown)
   Intrinsics intrinsics;       // of depth_m
-  daemon::FrameStamp stamp;    // the frame depth_m belongs to (an earlier one; id 0: none)
+  pipeline::FrameStamp stamp;    // the frame depth_m belongs to (an earlier one; id 0: none)
   double carried_turn_rad = 0.0;  // how far the camera turned since depth_m was last measured
                                   // (carried along the turn by the egomotion, not measured)
   double carried_m = 0.0;      // ... and how far the robot moved since (short baselines carry it too)
   std::vector<float> column_depth_m;  // per-column nearest obstacle depth within the height band
 };
 
-class FlowGridExtension final : public daemon::GpuExtension, public daemon::Pictured {
+class FlowGridExtension final : public pipeline::GpuExtension, public pipeline::Pictured {
  public:
   // Throws InputError for bad flow parameters or a basis file that does not fit the camera.
-  explicit FlowGridExtension(const daemon::DaemonConfig& config);
+  explicit FlowGridExtension(const pipeline::DaemonConfig& config);
   ~FlowGridExtension() override;
   const char* name() const override { return "flow-depth"; }
-  void setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t slots) override;
-  void record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) override;
-  void collect(const daemon::GpuFrame& frame, daemon::GpuOutput& out) override;
+  void setup(gpu::Context& ctx, const std::vector<pipeline::LevelSize>& sizes, uint32_t slots) override;
+  void record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame) override;
+  void collect(const pipeline::GpuFrame& frame, pipeline::GpuOutput& out) override;
 
   // For pictures and tests: the last pair's state (empty before the second frame).
   struct Last {
@@ -80,15 +80,15 @@ class FlowGridExtension final : public daemon::GpuExtension, public daemon::Pict
   ImageF inverse_depth() const;  // fused inverse depth, 1/m, 0 = unknown, on the depth grid
   // Pictures: the last pair's flow, translational flow and fused inverse depth (downloaded; none
   // before the first pair).
-  void add_pictures(daemon::PictureInputs& in) const override;
+  void add_pictures(pipeline::PictureInputs& in) const override;
 
  private:
   static constexpr double kRestM = 0.002;   // a frame this close to the one before, and turned less than
   static constexpr double kRestDeg = 0.1;   // this, is at rest
-  bool is_keyframe(const daemon::GpuFrame& frame);
-  void hand_out(daemon::GpuOutput& out) const;
+  bool is_keyframe(const pipeline::GpuFrame& frame);
+  void hand_out(pipeline::GpuOutput& out) const;
   struct State;
-  daemon::DaemonConfig config_;
+  pipeline::DaemonConfig config_;
   vision::TvL1Params flow_params_;
   std::unique_ptr<State> s_;
   Last last_;
@@ -99,4 +99,4 @@ class FlowGridExtension final : public daemon::GpuExtension, public daemon::Pict
   mutable Pictures pictures_;  // add_pictures' downloads, valid until the next frame
 };
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

@@ -37,7 +37,7 @@
 #include "mrnav/nav/goal.hpp"
 #include "mrnav/pathways/line_registration.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
 
 // The floor point a pixel sees (robot frame, metres): the ray through (u, v) meets z = 0. nullopt at or
 // above the horizon and beyond max_range_m.
@@ -45,18 +45,18 @@ std::optional<Eigen::Vector2d> floor_point(double u, double v, const Intrinsics&
                                            double max_range_m);
 
 // The registration parameters from the configuration (matcher.line_floor_range_m).
-LineRegParams line_reg_params(const daemon::DaemonConfig& config);
+LineRegParams line_reg_params(const pipeline::DaemonConfig& config);
 
 // The goal's lines in 3D as the line pathway uses them (the longest matcher.line_max_lines, lifted with
 // the goal's camera, mount and end depths); empty when the goal has no camera to lift them with.
-std::vector<Line3> goal_lines_3d(const daemon::DaemonConfig& config, const Goal& goal);
+std::vector<Line3> goal_lines_3d(const pipeline::DaemonConfig& config, const nav::Goal& goal);
 
 // Throws InputError when the goal has no lines.
-std::unique_ptr<daemon::Matcher> make_line_matcher(const daemon::DaemonConfig& config, const Goal& goal,
-                                                   std::shared_ptr<GoalTracker> tracker);
+std::unique_ptr<pipeline::Matcher> make_line_matcher(const pipeline::DaemonConfig& config, const nav::Goal& goal,
+                                                   std::shared_ptr<nav::GoalTracker> tracker);
 
 // The lines the pathway keeps from a processed frame: FLF grouping of its line pixels, the longest
 // matcher.line_max_lines.
-match::LineSet detect_goal_lines(const daemon::DaemonConfig& config, const daemon::GpuOutput& frame);
+match::LineSet detect_goal_lines(const pipeline::DaemonConfig& config, const pipeline::GpuOutput& frame);
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

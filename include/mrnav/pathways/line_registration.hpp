@@ -58,7 +58,7 @@
 #include "mrnav/match/lines.hpp"
 #include "mrnav/nav/goal.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
 
 struct Line3 {
   Eigen::Vector3d a, b;  // ends in the goal robot frame (x forward, y left, z up), a -> b as the 2D line
@@ -90,12 +90,12 @@ struct LineRegParams {
 // nearer side's kept; 1/z (affine along the image of any 3D line) is fitted to them by least squares
 // and evaluated at the ends. NaN where fewer than three points have depth, where the fit is off by
 // more than 10% at a point (the line crosses a depth edge) or where it gives no positive depth.
-std::vector<EndDepths> line_end_depths(std::span<const match::Line> lines, const ImageF& depth, int width = 0,
+std::vector<nav::EndDepths> line_end_depths(std::span<const match::Line> lines, const ImageF& depth, int width = 0,
                                        int height = 0);
 
 // Goal lines in 3D: from the ends' depths where known (`depths` empty or one per line), else on the
 // floor when both ends lie below the horizon within floor_range_m.
-std::vector<Line3> lift_goal_lines(std::span<const match::Line> lines, std::span<const EndDepths> depths,
+std::vector<Line3> lift_goal_lines(std::span<const match::Line> lines, std::span<const nav::EndDepths> depths,
                                    const Intrinsics& k, const CameraMount& mount, const LineRegParams& p);
 
 struct LineRegFit {
@@ -138,4 +138,4 @@ class LineRegistrar {
   std::unique_ptr<Work> w_;
 };
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

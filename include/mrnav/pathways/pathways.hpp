@@ -1,5 +1,5 @@
 #pragma once
-// The representational pathways (Arkin et al. 2013, Figure 2), each a daemon::Pathway
+// The representational pathways (Arkin et al. 2013, Figure 2), each a pipeline::Pathway
 // (pipeline/frame_step.hpp: the one interface the daemon and the harnesses see): GPU extensions, a
 // Matcher comparing the current representation with the goal's, and the GoToPoseController.
 //
@@ -35,7 +35,7 @@ class Kernel;
 class Buffer;
 }  // namespace mrnav::gpu
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
 
 // Names accepted by --pathway and pipeline.pathway.
 inline const std::vector<std::string> kPathways = {"flow-grid", "depth-grid", "lines"};
@@ -43,7 +43,7 @@ inline const std::vector<std::string> kPathways = {"flow-grid", "depth-grid", "l
 void check_pathway(const std::string& name);
 
 // What a Kinect would make of metric depth: metres -> the nearest raw 11-bit value
-// (daemon::kinect_metres_to_raw) -> metres by the Kinect source's own table. NaN = no reading.
+// (pipeline::kinect_metres_to_raw) -> metres by the Kinect source's own table. NaN = no reading.
 class KinectDepthModel {
  public:
   explicit KinectDepthModel(double max_depth_m) : table_(max_depth_m), max_depth_m_(max_depth_m) {}
@@ -51,20 +51,20 @@ class KinectDepthModel {
   void apply(const ImageF& metres, ImageF& out) const;
 
  private:
-  daemon::KinectDepthTable table_;
+  pipeline::KinectDepthTable table_;
   double max_depth_m_;
 };
 
 // The config's [representation] / [matcher] values as the match library's parameters.
-match::GridParams grid_params(const daemon::DaemonConfig& config);
+match::GridParams grid_params(const pipeline::DaemonConfig& config);
 // The same for optic-flow depth: the band starts at representation.flow_band_min_m at least (the floor
 // near the focus of expansion, where flow depth is poorest, must not rise into the band).
-match::GridParams flow_grid_params(const daemon::DaemonConfig& config);
-match::FlfParams flf_params(const daemon::DaemonConfig& config);
+match::GridParams flow_grid_params(const pipeline::DaemonConfig& config);
+match::FlfParams flf_params(const pipeline::DaemonConfig& config);
 
 // The FLF per-pixel stage at the working size (match::FlfPixelView's layout): per pixel a label word
 // (bits 0-7 bucket in partition A, 8-15 in B, 0xFF none) and the gradient (gx, gy).
-struct LinePixels final : daemon::ExtensionOutput {
+struct LinePixels final : pipeline::ExtensionOutput {
   int width = 0;
   int height = 0;
   std::vector<uint32_t> label;
@@ -73,14 +73,14 @@ struct LinePixels final : daemon::ExtensionOutput {
 
 // GPU extension: the FLF per-pixel stage on level 0 of this frame's pyramid, into its LinePixels
 // (GpuOutput::output<LinePixels>()). Marks "flf".
-class FlfExtension final : public daemon::GpuExtension {
+class FlfExtension final : public pipeline::GpuExtension {
  public:
   explicit FlfExtension(const match::FlfParams& params);
   ~FlfExtension() override;
   const char* name() const override { return "flf"; }
-  void setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t slots) override;
-  void record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) override;
-  void collect(const daemon::GpuFrame& frame, daemon::GpuOutput& out) override;
+  void setup(gpu::Context& ctx, const std::vector<pipeline::LevelSize>& sizes, uint32_t slots) override;
+  void record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame) override;
+  void collect(const pipeline::GpuFrame& frame, pipeline::GpuOutput& out) override;
 
  private:
   struct Buffers;
@@ -91,22 +91,22 @@ class FlfExtension final : public daemon::GpuExtension {
 // A pathway built for a goal, with handles on its parts for the simulation runner and goal recording.
 struct NavPathway {
   std::string name;
-  daemon::Pathway parts;                  // matcher, controller, GPU extensions (moved into the daemon)
-  GoToPoseController* controller = nullptr;  // owned by parts.controller (then by the CpuStage)
-  std::shared_ptr<GoalTracker> tracker;
+  pipeline::Pathway parts;                  // matcher, controller, GPU extensions (moved into the daemon)
+  nav::GoToPoseController* controller = nullptr;  // owned by parts.controller (then by the CpuStage)
+  std::shared_ptr<nav::GoalTracker> tracker;
 };
 
 // Throws InputError: unknown pathway, or a goal without this pathway's representation.
-NavPathway make_pathway(const std::string& name, const daemon::DaemonConfig& config, const Goal& goal);
+NavPathway make_pathway(const std::string& name, const pipeline::DaemonConfig& config, const nav::Goal& goal);
 
 // The GPU extensions every pathway needs (for recording a goal of all of them at once).
-std::vector<std::unique_ptr<daemon::GpuExtension>> all_gpu_extensions(const daemon::DaemonConfig& config);
+std::vector<std::unique_ptr<pipeline::GpuExtension>> all_gpu_extensions(const pipeline::DaemonConfig& config);
 
 // Goal representations from one processed frame: each pathway whose input the frame has (sensor depth
 // for depth-grid, line pixels for lines). `second` (a later frame at the same pose, may be null) is
 // matched against the new goal to record each pathway's residual at the goal.
-Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutput& first,
-                      const daemon::GpuOutput* second);
+nav::Goal goal_from_frames(const pipeline::DaemonConfig& config, const pipeline::GpuOutput& first,
+                      const pipeline::GpuOutput* second);
 
 // mrnavd --record-goal: the goal of every pathway at the robot's pose, from the configured source
 // (config.source; the robot is neither connected nor moved): `frames` frames through the GPU stage with
@@ -114,11 +114,11 @@ Goal goal_from_frames(const daemon::DaemonConfig& config, const daemon::GpuOutpu
 // A standing camera gives no optic-flow depth, so no flow-grid goal (warned); `mrnav sim run
 // --record-goal` drives up to the goal and records one. Throws InputError (bad source spec, path) or
 // Error (the source gave fewer than two frames: what and where; nothing the frames show).
-Goal record_goal(const daemon::DaemonConfig& config, const Clock& clock, int frames = 5);
+nav::Goal record_goal(const pipeline::DaemonConfig& config, const Clock& clock, int frames = 5);
 
 // mrnavd --goal FILE: pipeline.pathway's parts for the goal in config.goal.file (loaded with
 // representation.cell_m as the advice cell size). Throws InputError: no such file, a malformed goal,
 // an unknown pathway or a goal without its representation.
-daemon::Pathway pathway_for_goal(const daemon::DaemonConfig& config);
+pipeline::Pathway pathway_for_goal(const pipeline::DaemonConfig& config);
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

@@ -28,7 +28,7 @@
 #include "mrnav/pipeline/source.hpp"
 #include "mrnav/robot/pioneer.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 struct DaemonConfig {
   std::string file;  // where it was read from
@@ -244,4 +244,4 @@ std::filesystem::path state_dir(const DaemonConfig& config);
 // The marker a run that enabled the motors leaves until it ends cleanly.
 std::filesystem::path motors_marker(const std::filesystem::path& state_dir);
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -25,7 +25,7 @@
 #include "mrnav/pipeline/stage_profile.hpp"
 #include "mrnav/robot/pioneer.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 // Matcher/controller -> motor thread, through a Latest<MotorCommand> mailbox.
 struct MotorCommand {
@@ -119,4 +119,4 @@ class CpuStage {
   bool timing_ = true;
 };
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -25,7 +25,7 @@
 #include "mrnav/pipeline/gpu_stage.hpp"
 #include "mrnav/pipeline/pictured.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 struct Pathway {
   std::unique_ptr<Matcher> matcher;        // null: no goal, stand still
@@ -73,4 +73,4 @@ class FrameStep {
 // PictureInputs::inverse_depth (1/m, 0 unknown).
 ImageF inverse_of_depth(const ImageF& depth_m);
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -40,7 +40,7 @@
 #include "mrnav/robot/pioneer.hpp"
 #include "mrnav/vision/image_ops.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 struct PyramidShape {
   int width = 320;   // working size (level 0)
@@ -210,4 +210,4 @@ class GpuStage {
 // CPU reference of the stage (vision::ref in double precision): the pyramid the GPU stage computes.
 std::vector<ImageF> reference_pyramid(const Frame& frame, const PyramidShape& shape);
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

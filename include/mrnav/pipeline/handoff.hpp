@@ -13,7 +13,7 @@
 #include <optional>
 #include <vector>
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 // Contract: exactly one producer thread calls acquire()/publish(), exactly one consumer thread calls
 // pop()/release(). Pool indices are 0..pool_size()-1 with pool_size() = capacity + 2, so the producer
@@ -116,4 +116,4 @@ class Waker {
   int fd_ = -1;
 };
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -18,7 +18,7 @@
 struct _freenect_context;
 struct _freenect_device;
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 inline constexpr int kKinectWidth = 640;
 inline constexpr int kKinectHeight = 480;
@@ -89,4 +89,4 @@ class KinectSource final : public FrameSource {
   ReopenBackoff backoff_;
 };
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

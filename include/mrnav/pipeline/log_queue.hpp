@@ -17,7 +17,7 @@
 #include <fmt/core.h>
 #include <spdlog/spdlog.h>
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 class LogQueue {
  public:
@@ -74,4 +74,4 @@ void log(LogQueue* queue, spdlog::level::level_enum level, fmt::format_string<Ar
   else spdlog::log(level, format, std::forward<Args>(args)...);
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -40,7 +40,7 @@
 #include "mrnav/pipeline/cpu_stage.hpp"
 #include "mrnav/robot/pioneer.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 class StageProfile;
 
@@ -215,4 +215,4 @@ class MotorThread {
 // SCHED_FIFO for the calling thread; returns "" or why not.
 std::string set_realtime_priority(int priority);
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

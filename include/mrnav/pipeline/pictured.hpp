@@ -12,7 +12,7 @@
 #include "mrnav/match/lines.hpp"
 #include "mrnav/match/similarity.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 struct PictureInputs {
   const ImageU8* input = nullptr;               // camera image (working size)
@@ -42,4 +42,4 @@ class Pictured {
   virtual void add_pictures(PictureInputs& in) const = 0;
 };
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -21,7 +21,7 @@
 #include "mrnav/core/time.hpp"
 #include "mrnav/vision/ref.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 // Identity of one captured frame, carried by everything derived from it (latency end to end).
 struct FrameStamp {
@@ -153,4 +153,4 @@ class DirSource final : public FrameSource {
   uint64_t frames_ = 0;
 };
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

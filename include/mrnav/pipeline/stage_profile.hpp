@@ -1,7 +1,7 @@
 #pragma once
 // Per-stage timings of the running daemon (StageProfile), for the periodic summary line, the SIGUSR1
-// dump and the profiler. Not the profiler itself: `mrnav profile` is nav::Profiler
-// (harness/profile.hpp), which measures frames one by one and writes a nav::ProfileReport.
+// dump and the profiler. Not the profiler itself: `mrnav profile` is harness::Profiler
+// (harness/profile.hpp), which measures frames one by one and writes a harness::ProfileReport.
 //
 // Contract: record*() is called by the stage threads (each stage by one thread, several stages by
 // different threads), snapshot() by any thread. Each stage keeps its last kWindow samples in a fixed
@@ -18,7 +18,7 @@
 
 #include "mrnav/core/time.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 // CPU time of named parts of one frame's work, in order: the host side of the GPU stage ("upload",
 // "record", "collect"), the CPU stages ("grid", "lines", "matcher", "controller") and the parts a stage
@@ -146,4 +146,4 @@ std::string summary_line(const ProfileSnapshot& s);
 // One line per stage with p50/p90/p99/max, for the SIGUSR1 dump.
 std::vector<std::string> dump_lines(const ProfileSnapshot& s);
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -22,7 +22,7 @@
 
 #include "mrnav/pipeline/source.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 class V4l2Device {
  public:
@@ -144,4 +144,4 @@ class V4l2Source final : public FrameSource {
   V4l2Stats stats_;
 };
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

@@ -10,7 +10,7 @@
 //           beside every near object, fx b (1/z_near - 1/z_far) pixels wide);
 //   noise   Gaussian noise on the disparity f b / z in the device's own pixels (kKinectFocalPx), so the
 //           depth's std dev is z^2 sigma / (f b).
-// 0 = no reading (nav::KinectDepthModel then turns it into the Kinect's no-data value).
+// 0 = no reading (pathways::KinectDepthModel then turns it into the Kinect's no-data value).
 //
 // Contract: built at setup for one image size; apply() allocates nothing once `out` has its size, and
 // its output depends only on the frame, the frame index and the seed.

@@ -132,7 +132,7 @@ struct NoiseSpec {
 
 // The Kinect v1 depth camera's errors on top of the renderer's exact depth (docs/simulator.md; all off
 // = ideal depth). Every simulated depth frame also goes through the Kinect's 11-bit raw disparity and
-// the Kinect source's table (nav::KinectDepthModel): the disparity quantisation and the range limits
+// the Kinect source's table (pathways::KinectDepthModel): the disparity quantisation and the range limits
 // (0.305 m to source.kinect.max_depth_m) are always there.
 struct KinectSpec {
   bool noise = false;   // disparity noise: the depth's std dev grows with the square of depth

@@ -12,15 +12,15 @@
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(data), size);
   try {
-    auto c = mrnav::daemon::parse_config(text, "fuzz.toml");
+    auto c = mrnav::pipeline::parse_config(text, "fuzz.toml");
     // A config that loads has every value in range; the driver and motor options follow from it.
-    const auto p = mrnav::daemon::pioneer_options(c);
-    const auto m = mrnav::daemon::motor_options(c);
+    const auto p = mrnav::pipeline::pioneer_options(c);
+    const auto m = mrnav::pipeline::motor_options(c);
     if (p.bauds.empty() || m.pulse_ns <= 0 || m.pulse_ns > 500'000'000) __builtin_trap();
-    mrnav::daemon::Overrides o;
+    mrnav::pipeline::Overrides o;
     o.source = std::string(text.substr(0, std::min<size_t>(text.size(), 40)));
     try {
-      mrnav::daemon::apply_overrides(c, o);
+      mrnav::pipeline::apply_overrides(c, o);
     } catch (const mrnav::InputError&) {
     }
   } catch (const mrnav::InputError& e) {
