@@ -81,7 +81,7 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock, Pathway pathway)
   outputs_.resize(output_queue_.pool_size());
 
   notify("STATUS=starting: robot handshake");
-  robot::PioneerOptions popt = pioneer_options(config_);
+  robot::ArcosClientOptions popt = pioneer_options(config_);
   if (popt.enable_motors) {
     const std::filesystem::path dir = state_dir(config_);
     if (dir.empty()) {
@@ -106,7 +106,7 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock, Pathway pathway)
   }
   auto stream = robot::open_stream(config_.robot.port, config_.robot.baud);
   spdlog::info("robot: connecting on {}", stream->name());
-  robot_ = std::make_unique<robot::Pioneer>(std::move(stream), popt);
+  robot_ = std::make_unique<robot::ArcosClient>(std::move(stream), popt);
   if (auto failure = robot_->connect(clock_)) throw Error(fmt::format("robot: {}", *failure));
   const auto& st = robot_->state();
   spdlog::info("robot: open, battery {:.1f} V, motors {}, odometry ({:.3f}, {:.3f}, {:.1f} deg)", st.battery_v,
@@ -391,7 +391,7 @@ int Daemon::run() {
     if (summary_period > 0 && now >= next_summary) {
       profile_.dropped_queue.store(frame_queue_.dropped() + output_queue_.dropped());
       // The driver is the motor thread's: its state and counters come through the mailboxes.
-      robot::Pioneer::Counters c;
+      robot::ArcosClient::Counters c;
       robot::RobotState st;
       robot_counters_.read(c);
       main_state_.read(st);

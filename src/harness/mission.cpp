@@ -21,7 +21,7 @@
 #include "mrnav/pathways/flow_grid.hpp"
 #include "mrnav/pathways/pathways.hpp"
 #include "mrnav/harness/pictures.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 #include "mrnav/robot/stream.hpp"
 #include "mrnav/sim/clock.hpp"
 #include "mrnav/sim/generator.hpp"
@@ -30,7 +30,7 @@
 #include "mrnav/sim/renderer.hpp"
 #include "mrnav/sim/robot_model.hpp"
 #include "mrnav/sim/scene.hpp"
-#include "mrnav/sim/sim_pioneer.hpp"
+#include "mrnav/sim/pioneer_pty.hpp"
 
 namespace mrnav::harness {
 
@@ -103,7 +103,7 @@ class Camera {
 // The driver's side of the pty in lockstep with the simulated robot.
 class Link {
  public:
-  Link(sim::SimPioneer& sim, robot::Pioneer& driver) : sim_(sim), driver_(driver) {}
+  Link(sim::PioneerPty& sim, robot::ArcosClient& driver) : sim_(sim), driver_(driver) {}
 
   // Delivers the driver's new bytes, steps the robot to t, and waits until the driver has read every
   // byte the robot sent. Throws Error when the pty loses or withholds bytes.
@@ -133,8 +133,8 @@ class Link {
   }
 
  private:
-  sim::SimPioneer& sim_;
-  robot::Pioneer& driver_;
+  sim::PioneerPty& sim_;
+  robot::ArcosClient& driver_;
   uint64_t delivered_ = 0;
 };
 
@@ -247,8 +247,8 @@ MissionResult MissionRunner::run(const Pose2& start, const fs::path& dump_dir) {
 
   sim::Scenario s = scenario_;
   s.robot.start = start;
-  sim::SimPioneer world(s);
-  robot::Pioneer driver(robot::open_serial(world.device(), config_.robot.baud), pipeline::pioneer_options(config_));
+  sim::PioneerPty world(s);
+  robot::ArcosClient driver(robot::open_serial(world.device(), config_.robot.baud), pipeline::pioneer_options(config_));
   Link link(world, driver);
 
   NavPathway pathway = make_pathway(options_.pathway, config_, goal_);

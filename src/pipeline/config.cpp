@@ -695,8 +695,8 @@ void apply_overrides(DaemonConfig& c, const Overrides& o) {
   }
 }
 
-robot::PioneerOptions pioneer_options(const DaemonConfig& c) {
-  robot::PioneerOptions o;
+robot::ArcosClientOptions pioneer_options(const DaemonConfig& c) {
+  robot::ArcosClientOptions o;
   o.sync_timeout_ms = c.robot.sync_timeout_ms;
   o.sync_attempts = c.robot.sync_attempts;
   o.subclass = c.robot.subclass == "auto" ? "" : c.robot.subclass;

@@ -30,7 +30,7 @@ const char* to_string(StopReason r) {
   return "?";
 }
 
-MotorLoop::MotorLoop(robot::Pioneer& robot, Latest<MotorCommand>& commands, Latest<robot::RobotState>& odometry,
+MotorLoop::MotorLoop(robot::ArcosClient& robot, Latest<MotorCommand>& commands, Latest<robot::RobotState>& odometry,
                      const MotorOptions& options, StageProfile* profile)
     : robot_(robot), commands_(commands), odometry_(odometry), options_(options), profile_(profile) {}
 
@@ -274,7 +274,7 @@ std::string set_realtime_priority(int priority) {
                      e == EPERM ? " (no CAP_SYS_NICE or RLIMIT_RTPRIO, or an RT-group-scheduled cgroup without budget)" : "");
 }
 
-MotorThread::MotorThread(MotorLoop& loop, robot::Pioneer& robot, const Clock& clock, Waker& waker, int realtime_priority)
+MotorThread::MotorThread(MotorLoop& loop, robot::ArcosClient& robot, const Clock& clock, Waker& waker, int realtime_priority)
     : loop_(loop), robot_(robot), clock_(clock), waker_(waker), priority_(realtime_priority) {}
 
 MotorThread::~MotorThread() {

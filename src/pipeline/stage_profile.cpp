@@ -63,8 +63,8 @@ void StageProfile::frame_processed_by_gpu(int64_t t_ns) {
   gpu_times_[gpu_count_++ % kWindow] = t_ns;
 }
 
-ProfileSnapshot StageProfile::snapshot() const {
-  ProfileSnapshot out;
+StageProfileSnapshot StageProfile::snapshot() const {
+  StageProfileSnapshot out;
   {
     std::lock_guard lock(mutex_);
     for (const auto& s : stages_)
@@ -91,7 +91,7 @@ namespace {
 std::string p50_p99(const Percentiles& p) { return fmt::format("{:.2f}/{:.2f}", p.p50, p.p99); }
 }  // namespace
 
-std::string summary_line(const ProfileSnapshot& s) {
+std::string summary_line(const StageProfileSnapshot& s) {
   std::string stages;
   for (const auto& st : s.stages) {
     if (st.name.find('.') != std::string::npos) continue;  // a sub-stage: in brackets after its stage
@@ -117,7 +117,7 @@ std::string summary_line(const ProfileSnapshot& s) {
                      s.processed, s.dropped_source, s.dropped_queue, s.errors);
 }
 
-std::vector<std::string> dump_lines(const ProfileSnapshot& s) {
+std::vector<std::string> dump_lines(const StageProfileSnapshot& s) {
   std::vector<std::string> lines;
   lines.push_back(fmt::format("profile: {:.2f} fps; frames {} captured, {} processed, {} lost by the source, {} dropped "
                               "between stages, {} failed",

@@ -1,5 +1,5 @@
 mrnav_add_library(mrnav_robot
-  SOURCES arcos.cpp stream.cpp pioneer.cpp sonar.cpp
+  SOURCES arcos.cpp stream.cpp arcos_client.cpp sonar.cpp
   PUBLIC mrnav_core Eigen3::Eigen)
 
 if(MRNAV_FUZZ)

@@ -661,7 +661,7 @@ TEST(MotorLoop, ResetPacketEndsTheLinkAtOnce) {
 // 250 ms of the last command.
 TEST(MotorThread, PipelineStoppedMidRunStopsTheRobotWithin250ms) {
   test::FakePioneer fake(robot::open_pty(), {});
-  robot::Pioneer pioneer(robot::open_serial(fake.slave_path(), 9600), robot::PioneerOptions{});
+  robot::ArcosClient pioneer(robot::open_serial(fake.slave_path(), 9600), robot::ArcosClientOptions{});
   MonotonicClock clock;
   ASSERT_FALSE(pioneer.connect(clock));
   Latest<MotorCommand> commands;
@@ -698,7 +698,7 @@ TEST(MotorThread, PipelineStoppedMidRunStopsTheRobotWithin250ms) {
 // while it sorts), the stale-command stop still reaches the robot within 250 ms.
 TEST(MotorThread, BlockedStderrAndBusyStatisticsDoNotDelayTheStop) {
   test::FakePioneer fake(robot::open_pty(), {});
-  robot::Pioneer pioneer(robot::open_serial(fake.slave_path(), 9600), robot::PioneerOptions{});
+  robot::ArcosClient pioneer(robot::open_serial(fake.slave_path(), 9600), robot::ArcosClientOptions{});
   MonotonicClock clock;
   ASSERT_FALSE(pioneer.connect(clock));  // (it logs: before stderr is blocked)
 

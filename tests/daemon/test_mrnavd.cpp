@@ -255,7 +255,7 @@ TEST(Mrnavd, StopRobotHelperStopsARobotLeftDriving) {
   test::FakePioneer robot(robot::open_pty(), {});
   {
     // A session that drives at 0.3 m/s and dies without a stop.
-    robot::Pioneer killed(robot::open_serial(robot.slave_path(), 9600), robot::PioneerOptions{});
+    robot::ArcosClient killed(robot::open_serial(robot.slave_path(), 9600), robot::ArcosClientOptions{});
     MonotonicClock clock;
     ASSERT_FALSE(killed.connect(clock));
     ASSERT_TRUE(killed.send_velocity(0.3, 0.0, clock.now_ns()));

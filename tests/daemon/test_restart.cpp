@@ -6,9 +6,9 @@
 
 #include <cmath>
 
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 #include "mrnav/robot/stream.hpp"
-#include "mrnav/sim/pioneer_server.hpp"
+#include "mrnav/sim/arcos_server.hpp"
 #include "mrnav/sim/scenario.hpp"
 
 using namespace mrnav;
@@ -19,17 +19,17 @@ constexpr int64_t kMs = 1'000'000;
 
 struct Session {
   std::unique_ptr<robot::ByteStream> robot_end;
-  std::unique_ptr<robot::Pioneer> driver;
+  std::unique_ptr<robot::ArcosClient> driver;
 };
 
 Session open_session() {
   auto pair = robot::make_stream_pair();
-  return {std::move(pair.b), std::make_unique<robot::Pioneer>(std::move(pair.a), robot::PioneerOptions{})};
+  return {std::move(pair.b), std::make_unique<robot::ArcosClient>(std::move(pair.a), robot::ArcosClientOptions{})};
 }
 
 // The session's bytes to the robot, the robot's time to t, its bytes back. Returns how many bytes the
 // robot received.
-size_t pump(sim::PioneerServer& server, robot::ByteStream* robot_end, int64_t t) {
+size_t pump(sim::ArcosServer& server, robot::ByteStream* robot_end, int64_t t) {
   size_t got = 0;
   std::array<uint8_t, 4096> buf{};
   while (robot_end) {
@@ -45,7 +45,7 @@ size_t pump(sim::PioneerServer& server, robot::ByteStream* robot_end, int64_t t)
   return got;
 }
 
-bool connect(sim::PioneerServer& server, Session& s, int64_t& t, double* moved_from = nullptr,
+bool connect(sim::ArcosServer& server, Session& s, int64_t& t, double* moved_from = nullptr,
              const Pose2* origin = nullptr, bool* saw_traffic = nullptr) {
   s.driver->start_connect(t);
   for (int i = 0; i < 5000 && s.driver->connect_state() != robot::ConnectState::Connected; ++i) {
@@ -62,7 +62,7 @@ bool connect(sim::PioneerServer& server, Session& s, int64_t& t, double* moved_f
 }
 
 TEST(Restart, NewSessionAfterAKillStopsTheRobotWithItsFirstPacket) {
-  sim::PioneerServer server(sim::parse_scenario("[room]\nx = [-10, 10]\ny = [-10, 10]\n", "open.toml"));
+  sim::ArcosServer server(sim::parse_scenario("[room]\nx = [-10, 10]\ny = [-10, 10]\n", "open.toml"));
   int64_t t = 0;
   Session first = open_session();
   ASSERT_TRUE(connect(server, first, t));

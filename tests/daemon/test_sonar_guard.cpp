@@ -6,9 +6,9 @@
 
 #include "mrnav/pipeline/config.hpp"
 #include "mrnav/pipeline/motor.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 #include "mrnav/robot/stream.hpp"
-#include "mrnav/sim/pioneer_server.hpp"
+#include "mrnav/sim/arcos_server.hpp"
 #include "mrnav/sim/scenario.hpp"
 
 using namespace mrnav;
@@ -18,9 +18,9 @@ namespace {
 constexpr int64_t kMs = 1'000'000;
 
 struct Drive {
-  sim::PioneerServer server;
+  sim::ArcosServer server;
   std::unique_ptr<robot::ByteStream> robot_end;
-  std::unique_ptr<robot::Pioneer> driver;
+  std::unique_ptr<robot::ArcosClient> driver;
   pipeline::Latest<pipeline::MotorCommand> commands;
   pipeline::Latest<robot::RobotState> odometry;
   std::unique_ptr<pipeline::MotorLoop> loop;
@@ -32,15 +32,15 @@ struct Drive {
     mo.sonar_stop_m = stop_m;
     return mo;
   }
-  static robot::PioneerOptions sonar_on() {
-    robot::PioneerOptions po;
+  static robot::ArcosClientOptions sonar_on() {
+    robot::ArcosClientOptions po;
     po.sonar = true;
     return po;
   }
-  Drive(const sim::Scenario& s, const pipeline::MotorOptions& mo, const robot::PioneerOptions& po) : server(s) {
+  Drive(const sim::Scenario& s, const pipeline::MotorOptions& mo, const robot::ArcosClientOptions& po) : server(s) {
     auto pair = robot::make_stream_pair();
     robot_end = std::move(pair.b);
-    driver = std::make_unique<robot::Pioneer>(std::move(pair.a), po);
+    driver = std::make_unique<robot::ArcosClient>(std::move(pair.a), po);
     driver->start_connect(t);
     while (driver->connect_state() != robot::ConnectState::Connected) {
       t += kMs;

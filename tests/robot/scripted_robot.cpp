@@ -39,15 +39,15 @@ arcos::Sip sample_sip(uint16_t x, uint8_t battery) {
   return s;
 }
 
-ScriptedConnection connect_scripted(PioneerOptions options, const std::string& subclass) {
+ScriptedConnection connect_scripted(ArcosClientOptions options, const std::string& subclass) {
   auto pair = make_stream_pair();
   return connect_scripted(std::move(pair.a), std::move(pair.b), std::move(options), subclass);
 }
 
 ScriptedConnection connect_scripted(std::unique_ptr<ByteStream> driver_end, std::unique_ptr<ByteStream> robot_end,
-                                    PioneerOptions options, const std::string& subclass) {
+                                    ArcosClientOptions options, const std::string& subclass) {
   constexpr int64_t kMs = 1'000'000;
-  ScriptedConnection c{std::make_unique<Pioneer>(std::move(driver_end), options), ScriptedRobot{std::move(robot_end), {}},
+  ScriptedConnection c{std::make_unique<ArcosClient>(std::move(driver_end), options), ScriptedRobot{std::move(robot_end), {}},
                        0};
   c.pioneer->start_connect(c.now);
   for (uint8_t n = 0; n < 3; ++n) {

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
 namespace mrnav::test {
 
@@ -24,7 +24,7 @@ std::vector<uint8_t> bytes_of(const robot::arcos::Packet& p);
 robot::arcos::Sip sample_sip(uint16_t x = 100, uint8_t battery = 125);
 
 struct ScriptedConnection {
-  std::unique_ptr<robot::Pioneer> pioneer;
+  std::unique_ptr<robot::ArcosClient> pioneer;
   ScriptedRobot robot;
   int64_t now = 0;
 };
@@ -32,10 +32,10 @@ struct ScriptedConnection {
 // The whole handshake on simulated time (1 ms per step): the robot echoes each sync packet, names
 // itself "scripted" of `subclass`, and sends its first SIP. The commands of the handshake are consumed.
 // The driver's first packets are a stop (VEL 0, RVEL 0), then SYNC0 (checked here).
-ScriptedConnection connect_scripted(robot::PioneerOptions options = {}, const std::string& subclass = "p3dx-sh");
+ScriptedConnection connect_scripted(robot::ArcosClientOptions options = {}, const std::string& subclass = "p3dx-sh");
 // The same over a given pair of ends (a test wraps the driver's end to inject faults).
 ScriptedConnection connect_scripted(std::unique_ptr<robot::ByteStream> driver_end,
-                                    std::unique_ptr<robot::ByteStream> robot_end, robot::PioneerOptions options = {},
+                                    std::unique_ptr<robot::ByteStream> robot_end, robot::ArcosClientOptions options = {},
                                     const std::string& subclass = "p3dx-sh");
 
 }  // namespace mrnav::test

@@ -7,7 +7,7 @@
 
 #include <gtest/gtest.h>
 
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
 using namespace mrnav;
 using namespace mrnav::robot;
@@ -34,13 +34,13 @@ arcos::Sip marker_sip(uint8_t battery) {
 
 // A connected driver over a socket pair, the handshake scripted on simulated time.
 struct Rig {
-  std::unique_ptr<Pioneer> pioneer;
+  std::unique_ptr<ArcosClient> pioneer;
   std::unique_ptr<ByteStream> robot;
   int64_t now = 0;
 
   Rig() {
     auto pair = make_stream_pair();
-    pioneer = std::make_unique<Pioneer>(std::move(pair.a), PioneerOptions{});
+    pioneer = std::make_unique<ArcosClient>(std::move(pair.a), ArcosClientOptions{});
     robot = std::move(pair.b);
     pioneer->start_connect(now);
     uint8_t sink[512];

@@ -7,7 +7,7 @@
 #include "fake_pioneer.hpp"
 #include "scripted_robot.hpp"
 #include "mrnav/core/time.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 #include "test_support.hpp"
 
 using namespace mrnav;
@@ -23,7 +23,7 @@ using test::sample_sip;
 using test::ScriptedRobot;
 
 TEST(Pioneer, SteppedHandshakeSendsOpenEnableProfileAndZeroVelocity) {
-  PioneerOptions o;
+  ArcosClientOptions o;
   o.max_vel_mm_s = 500;
   o.accel_mm_s2 = 300;
   o.decel_mm_s2 = 400;
@@ -43,9 +43,9 @@ TEST(Pioneer, SteppedHandshakeSendsOpenEnableProfileAndZeroVelocity) {
 
 TEST(Pioneer, HandshakeCommandSequence) {
   auto pair = make_stream_pair();
-  PioneerOptions o;
+  ArcosClientOptions o;
   o.max_vel_mm_s = 500;
-  Pioneer p(std::move(pair.a), o);
+  ArcosClient p(std::move(pair.a), o);
   ScriptedRobot robot{std::move(pair.b), {}};
   p.start_connect(0);
   for (uint8_t n = 0; n < 3; ++n) {
@@ -64,10 +64,10 @@ TEST(Pioneer, HandshakeCommandSequence) {
 
 TEST(Pioneer, SilenceRetriesOnSimulatedTimeThenFails) {
   auto pair = make_stream_pair();
-  PioneerOptions o;
+  ArcosClientOptions o;
   o.sync_timeout_ms = 1000;
   o.sync_attempts = 3;
-  Pioneer p(std::move(pair.a), o);
+  ArcosClient p(std::move(pair.a), o);
   ScriptedRobot robot{std::move(pair.b), {}};
   p.start_connect(0);
   EXPECT_EQ(robot.commands().size(), 3u) << "VEL 0, RVEL 0, SYNC0";
@@ -85,9 +85,9 @@ TEST(Pioneer, SilenceRetriesOnSimulatedTimeThenFails) {
 
 TEST(Pioneer, StillOpenFromAnEarlierSessionIsClosedDrainedAndResynced) {
   auto pair = make_stream_pair();
-  PioneerOptions o;
+  ArcosClientOptions o;
   o.drain_ms = 300;
-  Pioneer p(std::move(pair.a), o);
+  ArcosClient p(std::move(pair.a), o);
   ScriptedRobot robot{std::move(pair.b), {}};
   p.start_connect(0);
   robot.commands();
@@ -111,7 +111,7 @@ TEST(Pioneer, StillOpenFromAnEarlierSessionIsClosedDrainedAndResynced) {
 
 TEST(Pioneer, UnexpectedReplyRestartsAtSync0) {
   auto pair = make_stream_pair();
-  Pioneer p(std::move(pair.a), PioneerOptions{});
+  ArcosClient p(std::move(pair.a), ArcosClientOptions{});
   ScriptedRobot robot{std::move(pair.b), {}};
   p.start_connect(0);
   robot.commands();
@@ -128,7 +128,7 @@ TEST(Pioneer, UnexpectedReplyRestartsAtSync0) {
 
 TEST(Pioneer, RepliesSplitAcrossReadsWithGarbageBetween) {
   auto pair = make_stream_pair();
-  Pioneer p(std::move(pair.a), PioneerOptions{});
+  ArcosClient p(std::move(pair.a), ArcosClientOptions{});
   ScriptedRobot robot{std::move(pair.b), {}};
   p.start_connect(0);
   int64_t now = 0;
@@ -194,7 +194,7 @@ TEST(Pioneer, VelocityCommandsVelRvelAndVel2) {
   EXPECT_EQ(cmds[1].number, 21);
   EXPECT_EQ(cmds[1].value, 30);
 
-  PioneerOptions o;
+  ArcosClientOptions o;
   o.drive = DriveMode::Vel2;
   auto d = connect_scripted(o);
   d.robot.commands();
@@ -240,7 +240,7 @@ TEST(Pioneer, LinkLossIsReportedNotThrown) {
 // Real clock, real pty, the fake ARCOS server in its own thread.
 TEST(PioneerOverPty, ConnectsDrivesAndReadsOdometry) {
   test::FakePioneer robot(open_pty(), {});
-  Pioneer p(open_serial(robot.slave_path(), 9600), PioneerOptions{});
+  ArcosClient p(open_serial(robot.slave_path(), 9600), ArcosClientOptions{});
   MonotonicClock clock;
   auto failure = p.connect(clock);
   ASSERT_FALSE(failure) << *failure;
@@ -262,7 +262,7 @@ TEST(PioneerOverPty, RecoversARobotLeftOpen) {
   test::FakePioneer::Options o;
   o.still_open = true;
   test::FakePioneer robot(open_pty(), o);
-  Pioneer p(open_serial(robot.slave_path(), 9600), PioneerOptions{});
+  ArcosClient p(open_serial(robot.slave_path(), 9600), ArcosClientOptions{});
   MonotonicClock clock;
   auto failure = p.connect(clock);
   ASSERT_FALSE(failure) << *failure;
@@ -275,10 +275,10 @@ TEST(PioneerOverPty, SlowRobotAnswersAfterRetries) {
   test::FakePioneer::Options o;
   o.ignore_syncs = 2;
   test::FakePioneer robot(open_pty(), o);
-  PioneerOptions po;
+  ArcosClientOptions po;
   po.sync_timeout_ms = 150;
   po.bauds = {9600, 38400};  // cycles the (meaningless on a pty) line speed on each silence
-  Pioneer p(open_serial(robot.slave_path(), 9600), po);
+  ArcosClient p(open_serial(robot.slave_path(), 9600), po);
   MonotonicClock clock;
   auto failure = p.connect(clock);
   ASSERT_FALSE(failure) << *failure;

@@ -8,7 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "mrnav/robot/arcos.hpp"
-#include "mrnav/sim/pioneer_server.hpp"
+#include "mrnav/sim/arcos_server.hpp"
 #include "test_support.hpp"
 
 using namespace mrnav;
@@ -22,7 +22,7 @@ constexpr int64_t kMs = 1'000'000;
 // A client's view of the server: sends packets, steps time, decodes everything that comes back.
 struct Bench {
   explicit Bench(const Scenario& s) : server(s), params(*arcos::params_for_subclass(s.robot.subclass)) {}
-  PioneerServer server;
+  ArcosServer server;
   arcos::RobotParams params;
   arcos::PacketReader reader;
   arcos::Odometry odometry;

@@ -6,7 +6,7 @@
 #include <gtest/gtest.h>
 
 #include "mrnav/core/error.hpp"
-#include "mrnav/sim/pioneer_server.hpp"
+#include "mrnav/sim/arcos_server.hpp"
 #include "mrnav/sim/scenario.hpp"
 #include "test_support.hpp"
 
@@ -33,7 +33,7 @@ TEST(Scenario, ShippedScenariosLoad) {
     if (entry.path().extension() != ".toml") continue;
     SCOPED_TRACE(entry.path().string());
     const Scenario s = load_scenario(entry.path());
-    EXPECT_NO_THROW(PioneerServer{s}) << "the start pose must be free";
+    EXPECT_NO_THROW(ArcosServer{s}) << "the start pose must be free";
     ++n;
   }
   EXPECT_GE(n, 4u);
@@ -143,7 +143,7 @@ TEST(Scenario, BaseIsOverriddenKeyByKeyAndListByList) {
 TEST(Scenario, StartInsideABoxIsRefusedByThePioneer) {
   const Scenario s = parse_scenario("[[box]]\ncentre = [0.2, 0]\nsize = [0.5, 0.5, 0.5]\n", "inside.toml");
   try {
-    PioneerServer p(s);
+    ArcosServer p(s);
     FAIL() << "expected an InputError";
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("robot.start"), std::string::npos) << e.what();

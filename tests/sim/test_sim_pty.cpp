@@ -10,7 +10,7 @@
 #include "mrnav/core/time.hpp"
 #include "mrnav/robot/arcos.hpp"
 #include "mrnav/sim/clock.hpp"
-#include "mrnav/sim/sim_pioneer.hpp"
+#include "mrnav/sim/pioneer_pty.hpp"
 #include "test_support.hpp"
 
 // After the Vulkan headers (through test_support): termios.h defines B0, a name Vulkan-Hpp uses.
@@ -105,7 +105,7 @@ Scenario room() { return parse_scenario("[room]\nx = [-3, 10]\ny = [-4, 4]\n", "
 // Lockstep: the test is the runner. It knows what the client wrote, so receive(n) makes delivery
 // deterministic, and simulated time only moves in step().
 TEST(SimPioneerPty, HandshakeAndVelocityOverARealPty) {
-  SimPioneer sim(room());
+  PioneerPty sim(room());
   ASSERT_TRUE(sim.device().starts_with("/dev/pts/")) << sim.device();
   SerialClient client(sim.device());
   ASSERT_TRUE(client.ok()) << "cannot open " << sim.device();
@@ -157,7 +157,7 @@ TEST(SimPioneerPty, FreeRunningOnTheMonotonicClock) {
   const auto link = test::scratch_dir() / "pioneer";
   MonotonicClock clock;
   {
-    SimPioneer sim(room(), link);
+    PioneerPty sim(room(), link);
     ASSERT_TRUE(std::filesystem::is_symlink(link));
     sim.start(clock);
     SerialClient client(link.string());
@@ -187,7 +187,7 @@ TEST(SimPioneerPty, FreeRunningOnTheMonotonicClock) {
 // Free-running on a simulated clock: the thread follows the clock, whatever the wall clock does.
 TEST(SimPioneerPty, FreeRunningFollowsASimulatedClock) {
   SimulatedClock clock(0);
-  SimPioneer sim(room());
+  PioneerPty sim(room());
   sim.start(clock);
   clock.advance(1500 * kMs);
   clock.set(1000 * kMs);  // ignored: time does not go back

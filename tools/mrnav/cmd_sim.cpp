@@ -21,7 +21,7 @@
 #include "mrnav/sim/scenario.hpp"
 #include "mrnav/sim/scene.hpp"
 #include "mrnav/sim/sequence.hpp"
-#include "mrnav/sim/sim_pioneer.hpp"
+#include "mrnav/sim/pioneer_pty.hpp"
 
 namespace mrnav::cli {
 namespace {
@@ -197,7 +197,7 @@ Runner setup_pioneer(CLI::App& cmd) {
     sigaddset(&set, SIGINT);
     sigaddset(&set, SIGTERM);
     pthread_sigmask(SIG_BLOCK, &set, nullptr);
-    sim::SimPioneer pioneer(s, a->link);
+    sim::PioneerPty pioneer(s, a->link);
     MonotonicClock clock;
     pioneer.start(clock);
     if (a->json) {

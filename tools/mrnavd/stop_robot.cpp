@@ -16,7 +16,7 @@
 #include "mrnav/core/config.hpp"
 #include "mrnav/core/error.hpp"
 #include "mrnav/core/time.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 #include "mrnav/robot/stream.hpp"
 
 int main(int argc, char** argv) {
@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
     const std::string port = serial.empty() ? t.string("port", "/dev/pioneer") : serial;
     const int baud = static_cast<int>(t.integer("baud", 9600, {1, 1e7}));
     MonotonicClock clock;
-    robot::Pioneer robot(robot::open_stream(port, baud), robot::PioneerOptions{});
+    robot::ArcosClient robot(robot::open_stream(port, baud), robot::ArcosClientOptions{});
     const bool ok = robot.shutdown(clock.now_ns());
     std::fprintf(stderr, "mrnavd-stop-robot: %s on %s\n", ok ? "VEL 0, RVEL 0, STOP, CLOSE sent" : "the stop sequence failed",
                  robot.stream().name().c_str());

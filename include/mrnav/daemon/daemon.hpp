@@ -96,7 +96,7 @@ class Daemon {
   std::unique_ptr<gpu::Context> gpu_ctx_;
   std::unique_ptr<pipeline::FrameStep> step_;
   std::unique_ptr<pipeline::FrameSource> source_;
-  std::unique_ptr<robot::Pioneer> robot_;
+  std::unique_ptr<robot::ArcosClient> robot_;
 
   pipeline::IndexQueue frame_queue_;
   std::vector<pipeline::Frame> frames_;
@@ -106,7 +106,7 @@ class Daemon {
   pipeline::Latest<robot::RobotState> odometry_;
   pipeline::Latest<robot::RobotState> gpu_odometry_;  // the same, read by the GPU thread
   pipeline::Latest<robot::RobotState> main_state_;    // the same, read by the main thread (summary line)
-  pipeline::Latest<robot::Pioneer::Counters> robot_counters_;  // the driver's counters, read by the main thread
+  pipeline::Latest<robot::ArcosClient::Counters> robot_counters_;  // the driver's counters, read by the main thread
   pipeline::LogQueue motor_log_;                      // the motor thread's log lines, drained by the main thread
   pipeline::Waker gpu_waker_, matcher_waker_, motor_waker_;
   std::unique_ptr<pipeline::MotorLoop> motor_loop_;

@@ -3,8 +3,8 @@
 // the simulated world, on simulated time, in one thread, deterministic (same scenario, seed and options:
 // the same result, on a loaded machine or an idle one).
 //
-//   world     sim::SimPioneer (PioneerServer, DiffDrive, collisions) on a REAL pseudo-terminal
-//   robot     robot::Pioneer (the driver) on that pty + pipeline::MotorLoop (stale-command stop, pulses,
+//   world     sim::PioneerPty (ArcosServer, DiffDrive, collisions) on a REAL pseudo-terminal
+//   robot     robot::ArcosClient (the driver) on that pty + pipeline::MotorLoop (stale-command stop, pulses,
 //             clamping), odometry published through Latest<RobotState> as in mrnavd
 //   camera    sim::Renderer at the robot's true pose at capture time, grey at the working size; for the
 //             depth-grid pathway the depth through KinectDepthModel (metres -> 11-bit raw -> the Kinect
@@ -14,7 +14,7 @@
 //             command goes through Latest<MotorCommand> to the motor loop
 //
 // Each tick of simulated time (tick_s): the client's new bytes are delivered to the simulated robot
-// (SimPioneer::receive with the count the driver wrote: pty bytes cross the kernel asynchronously, so
+// (PioneerPty::receive with the count the driver wrote: pty bytes cross the kernel asynchronously, so
 // waiting for the exact count is what makes delivery deterministic), the robot steps to the tick's time,
 // its output is read by the driver until the count it sent has arrived, then the pipeline and the motor
 // loop run at that time. Wall time only bounds how long a byte may take through the pty (an Error).

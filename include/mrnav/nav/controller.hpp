@@ -54,7 +54,7 @@
 #include "mrnav/core/geometry.hpp"
 #include "mrnav/pipeline/config.hpp"
 #include "mrnav/pipeline/cpu_stage.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
 namespace mrnav::nav {
 

@@ -26,7 +26,7 @@
 #include "mrnav/pipeline/gpu_stage.hpp"
 #include "mrnav/pipeline/motor.hpp"
 #include "mrnav/pipeline/source.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
 namespace mrnav::pipeline {
 
@@ -237,7 +237,7 @@ std::map<std::string, std::string> config_values(const DaemonConfig& config);
 // The reference tables of docs/configuration.md (markdown, one table per section).
 std::string config_reference();
 
-robot::PioneerOptions pioneer_options(const DaemonConfig& config);
+robot::ArcosClientOptions pioneer_options(const DaemonConfig& config);
 MotorOptions motor_options(const DaemonConfig& config);
 // robot.state_dir, else $STATE_DIRECTORY (its first entry), else empty.
 std::filesystem::path state_dir(const DaemonConfig& config);

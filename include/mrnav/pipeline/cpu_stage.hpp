@@ -23,7 +23,7 @@
 #include "mrnav/pipeline/gpu_stage.hpp"
 #include "mrnav/pipeline/source.hpp"
 #include "mrnav/pipeline/stage_profile.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
 namespace mrnav::pipeline {
 

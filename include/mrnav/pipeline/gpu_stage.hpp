@@ -37,7 +37,7 @@
 #include "mrnav/pipeline/stage_profile.hpp"
 #include "mrnav/gpu/frame_ring.hpp"
 #include "mrnav/gpu/staged_buffer.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 #include "mrnav/vision/image_ops.hpp"
 
 namespace mrnav::pipeline {

@@ -38,7 +38,7 @@
 #include "mrnav/pipeline/handoff.hpp"
 #include "mrnav/pipeline/log_queue.hpp"
 #include "mrnav/pipeline/cpu_stage.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
 namespace mrnav::pipeline {
 
@@ -85,7 +85,7 @@ const char* to_string(StopReason r);
 
 class MotorLoop {
  public:
-  MotorLoop(robot::Pioneer& robot, Latest<MotorCommand>& commands, Latest<robot::RobotState>& odometry,
+  MotorLoop(robot::ArcosClient& robot, Latest<MotorCommand>& commands, Latest<robot::RobotState>& odometry,
             const MotorOptions& options, StageProfile* profile = nullptr);
 
   struct Step {
@@ -98,7 +98,7 @@ class MotorLoop {
   void also_publish_odometry(Latest<robot::RobotState>* second) { odometry2_ = second; }
   // The robot's state and the driver's counters after each SIP, for one more thread (the daemon's main
   // thread, for its summary line): the driver itself is the motor thread's alone. Setup only.
-  void publish_for_main(Latest<robot::RobotState>* state, Latest<robot::Pioneer::Counters>* counters) {
+  void publish_for_main(Latest<robot::RobotState>* state, Latest<robot::ArcosClient::Counters>* counters) {
     state3_ = state;
     counters_ = counters;
   }
@@ -140,12 +140,12 @@ class MotorLoop {
   static constexpr uint64_t kSonarCheckSips = 10;
 
  private:
-  robot::Pioneer& robot_;
+  robot::ArcosClient& robot_;
   Latest<MotorCommand>& commands_;
   Latest<robot::RobotState>& odometry_;
   Latest<robot::RobotState>* odometry2_ = nullptr;
   Latest<robot::RobotState>* state3_ = nullptr;
-  Latest<robot::Pioneer::Counters>* counters_ = nullptr;
+  Latest<robot::ArcosClient::Counters>* counters_ = nullptr;
   LogQueue* log_ = nullptr;
   MotorOptions options_;
   StageProfile* profile_;
@@ -184,7 +184,7 @@ class MotorLoop {
 // Contract: start() and stop()/join() from the daemon's main thread. heartbeat_ns() from any thread.
 class MotorThread {
  public:
-  MotorThread(MotorLoop& loop, robot::Pioneer& robot, const Clock& clock, Waker& waker, int realtime_priority);
+  MotorThread(MotorLoop& loop, robot::ArcosClient& robot, const Clock& clock, Waker& waker, int realtime_priority);
   ~MotorThread();
   void start(std::function<void(const std::string& why)> on_link_lost);
   // Asks the loop to finish: it stops the robot, sends STOP and CLOSE, and returns. Then join().
@@ -200,7 +200,7 @@ class MotorThread {
   void run(std::function<void(const std::string&)> on_link_lost);
 
   MotorLoop& loop_;
-  robot::Pioneer& robot_;
+  robot::ArcosClient& robot_;
   const Clock& clock_;
   Waker& waker_;
   int priority_;

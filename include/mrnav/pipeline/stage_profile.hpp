@@ -75,7 +75,7 @@ struct StageSummary {
   bool has_gpu = false;
 };
 
-struct ProfileSnapshot {
+struct StageProfileSnapshot {
   std::vector<StageSummary> stages;  // in the order first seen
   Percentiles latency_ms;            // capture to motor command
   uint64_t latency_count = 0;
@@ -105,7 +105,7 @@ class StageProfile {
   std::atomic<uint64_t> dropped_queue{0};
   std::atomic<uint64_t> errors{0};
 
-  ProfileSnapshot snapshot() const;
+  StageProfileSnapshot snapshot() const;
 
  private:
   struct Ring {
@@ -142,8 +142,8 @@ class StageProfile {
 // "9.8 fps, latency p50 101.2 p99 120.3 ms; stage p50/p99 ms: capture 0.01/0.02, gpu 95.0/110.1 (GPU
 // 93.1/108.0: convert 0.20/0.31, pyramid 1.10/1.32, ...; host: upload 0.02/0.03, ...), grid 0.50/0.61,
 // matcher ..., controller ...; frames 120 processed 118 dropped 0+2 errors 0". Used by the summary line.
-std::string summary_line(const ProfileSnapshot& s);
+std::string summary_line(const StageProfileSnapshot& s);
 // One line per stage with p50/p90/p99/max, for the SIGUSR1 dump.
-std::vector<std::string> dump_lines(const ProfileSnapshot& s);
+std::vector<std::string> dump_lines(const StageProfileSnapshot& s);
 
 }  // namespace mrnav::pipeline

@@ -2,7 +2,7 @@
 // ARCOS / P2OS packet protocol of the Pioneer 3 (see docs/robot-io.md section 1):
 //   FA FB | count N | N-2 bytes of body (command or packet type, then arguments / payload) | checksum BE
 // N counts the body and the checksum. 16-bit arguments and payload fields are little-endian; the
-// checksum is big-endian. Shared by the client driver (robot::Pioneer) and the simulated Pioneer.
+// checksum is big-endian. Shared by the client driver (robot::ArcosClient) and the simulated Pioneer.
 //
 // Nothing here allocates after construction or throws on bad bytes: bad input is counted and skipped.
 #include <array>

@@ -6,7 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
 using namespace mrnav;
 using namespace mrnav::robot;
@@ -17,9 +17,9 @@ void require(bool ok) {
 }
 
 // Runs the handshake against a scripted robot on a socket pair, on simulated time.
-std::unique_ptr<Pioneer> connected(std::unique_ptr<ByteStream>& robot) {
+std::unique_ptr<ArcosClient> connected(std::unique_ptr<ByteStream>& robot) {
   auto pair = make_stream_pair();
-  auto p = std::make_unique<Pioneer>(std::move(pair.a), PioneerOptions{});
+  auto p = std::make_unique<ArcosClient>(std::move(pair.a), ArcosClientOptions{});
   robot = std::move(pair.b);
   int64_t now = 0;
   p->start_connect(now);

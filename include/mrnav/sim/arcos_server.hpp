@@ -16,7 +16,7 @@
 //  - drives the DiffDrive body (accelerations, odometry noise and slip, collisions: stall bits set).
 // step(now) is the only thing that advances time; nothing reads a clock, so a run is deterministic.
 //
-// Contract: single-threaded; the owner (SimPioneer, a closed-loop runner, a test) serialises all calls.
+// Contract: single-threaded; the owner (PioneerPty, a closed-loop runner, a test) serialises all calls.
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -27,7 +27,7 @@
 
 namespace mrnav::sim {
 
-class PioneerServer {
+class ArcosServer {
  public:
   struct Counters {
     uint64_t bytes_received = 0;
@@ -49,7 +49,7 @@ class PioneerServer {
 
   // The scenario's robot section sets limits, start pose, noise, watchdog and SIP period; collisions are
   // checked against its room and boxes. Throws InputError when the start pose collides.
-  explicit PioneerServer(const Scenario& scenario, size_t capture_limit = size_t(64) << 20);
+  explicit ArcosServer(const Scenario& scenario, size_t capture_limit = size_t(64) << 20);
 
   // Client bytes. Complete packets act at once, at the current simulated time.
   void receive(std::span<const uint8_t> bytes);

@@ -34,7 +34,7 @@ namespace mrnav::robot {
 
 enum class DriveMode { VelRvel, Vel2 };
 
-struct PioneerOptions {
+struct ArcosClientOptions {
   int sync_timeout_ms = 1000;       // per handshake reply (ARIA waits 1000 ms)
   int sync_attempts = 10;           // silent or failed attempts before giving up
   int drain_ms = 300;               // after CLOSE when the robot was still open
@@ -77,7 +77,7 @@ struct RobotState {
 
 enum class ConnectState { Idle, Syncing, Draining, Opening, Connected, Failed };
 
-class Pioneer {
+class ArcosClient {
  public:
   struct Counters {
     arcos::PacketReader::Counters reader;
@@ -92,7 +92,7 @@ class Pioneer {
     uint64_t write_failures = 0;    // writes that timed out (whole or in part) or failed
   };
 
-  Pioneer(std::unique_ptr<ByteStream> stream, PioneerOptions options);
+  ArcosClient(std::unique_ptr<ByteStream> stream, ArcosClientOptions options);
 
   // --- Handshake, steppable: start_connect once, then step_connect until Connected or Failed. Each step
   // reads what arrived and sends what is due; it never waits.
@@ -155,7 +155,7 @@ class Pioneer {
   void link_failed(const IoResult& r, const char* doing);
 
   std::unique_ptr<ByteStream> stream_;
-  PioneerOptions options_;
+  ArcosClientOptions options_;
   arcos::PacketReader reader_;
   arcos::Sip sip_;
   arcos::Odometry odometry_;

@@ -1,4 +1,4 @@
-#include "mrnav/sim/sim_pioneer.hpp"
+#include "mrnav/sim/pioneer_pty.hpp"
 
 #include <fcntl.h>
 #include <poll.h>
@@ -111,14 +111,14 @@ size_t PtyLink::write(std::span<const uint8_t> bytes) {
   return done;
 }
 
-SimPioneer::SimPioneer(const Scenario& scenario, const fs::path& link) : server_(scenario), pty_(link) {
+PioneerPty::PioneerPty(const Scenario& scenario, const fs::path& link) : server_(scenario), pty_(link) {
   in_.reserve(4096);
   out_.reserve(4096);
 }
 
-SimPioneer::~SimPioneer() { stop(); }
+PioneerPty::~PioneerPty() { stop(); }
 
-size_t SimPioneer::pump() {
+size_t PioneerPty::pump() {
   std::lock_guard lock(mutex_);
   in_.clear();
   const size_t n = pty_.read_some(in_);
@@ -126,7 +126,7 @@ size_t SimPioneer::pump() {
   return n;
 }
 
-size_t SimPioneer::receive(size_t expected_bytes, std::chrono::milliseconds wall_timeout) {
+size_t PioneerPty::receive(size_t expected_bytes, std::chrono::milliseconds wall_timeout) {
   const int64_t deadline = monotonic_ns() + std::chrono::duration_cast<std::chrono::nanoseconds>(wall_timeout).count();
   size_t got = pump();
   while (got < expected_bytes) {
@@ -137,7 +137,7 @@ size_t SimPioneer::receive(size_t expected_bytes, std::chrono::milliseconds wall
   return got;
 }
 
-void SimPioneer::flush_locked() {
+void PioneerPty::flush_locked() {
   out_.clear();
   server_.take_output(out_);
   if (out_.empty()) return;
@@ -145,13 +145,13 @@ void SimPioneer::flush_locked() {
   bytes_not_sent_ += out_.size() - n;
 }
 
-void SimPioneer::step(int64_t now_ns) {
+void PioneerPty::step(int64_t now_ns) {
   std::lock_guard lock(mutex_);
   server_.step(now_ns);
   flush_locked();
 }
 
-void SimPioneer::start(const Clock& clock) {
+void PioneerPty::start(const Clock& clock) {
   if (running()) throw Error("sim pioneer: already running");
   stop_ = false;
   int64_t base = 0;
@@ -163,12 +163,12 @@ void SimPioneer::start(const Clock& clock) {
   thread_ = std::thread([this, &clock, base, t0] { run(clock, base, t0); });
 }
 
-void SimPioneer::stop() {
+void PioneerPty::stop() {
   stop_ = true;
   if (thread_.joinable()) thread_.join();
 }
 
-void SimPioneer::run(const Clock& clock, int64_t base, int64_t t0) {
+void PioneerPty::run(const Clock& clock, int64_t base, int64_t t0) {
   while (!stop_) {
     {
       std::lock_guard lock(mutex_);
@@ -182,7 +182,7 @@ void SimPioneer::run(const Clock& clock, int64_t base, int64_t t0) {
   }
 }
 
-SimPioneer::Status SimPioneer::status() const {
+PioneerPty::Status PioneerPty::status() const {
   std::lock_guard lock(mutex_);
   Status s;
   s.now_ns = server_.now();
@@ -199,7 +199,7 @@ SimPioneer::Status SimPioneer::status() const {
   return s;
 }
 
-std::vector<uint8_t> SimPioneer::capture() const {
+std::vector<uint8_t> PioneerPty::capture() const {
   std::lock_guard lock(mutex_);
   return server_.capture();
 }

@@ -1,4 +1,4 @@
-#include "mrnav/sim/pioneer_server.hpp"
+#include "mrnav/sim/arcos_server.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -26,7 +26,7 @@ int16_t clamp16(double v) { return static_cast<int16_t>(std::clamp(std::lround(v
 
 }  // namespace
 
-PioneerServer::PioneerServer(const Scenario& scenario, size_t capture_limit)
+ArcosServer::ArcosServer(const Scenario& scenario, size_t capture_limit)
     : scenario_(scenario),
       params_(params_of(scenario)),
       info_{scenario.robot.name, "Pioneer", params_.subclass},
@@ -42,7 +42,7 @@ PioneerServer::PioneerServer(const Scenario& scenario, size_t capture_limit)
   sip_.sonars.reserve(8);
 }
 
-void PioneerServer::receive(std::span<const uint8_t> bytes) {
+void ArcosServer::receive(std::span<const uint8_t> bytes) {
   counters_.bytes_received += bytes.size();
   const size_t keep = std::min(bytes.size(), capture_limit_ - std::min(capture_limit_, capture_.size()));
   capture_.insert(capture_.end(), bytes.begin(), bytes.begin() + ptrdiff_t(keep));
@@ -61,23 +61,23 @@ void PioneerServer::receive(std::span<const uint8_t> bytes) {
   counters_.garbage_bytes = rc.garbage_bytes;
 }
 
-void PioneerServer::send(const arcos::Packet& p) {
+void ArcosServer::send(const arcos::Packet& p) {
   out_.insert(out_.end(), p.bytes().begin(), p.bytes().end());
   counters_.bytes_sent += p.size();
 }
 
-void PioneerServer::take_output(std::vector<uint8_t>& into) {
+void ArcosServer::take_output(std::vector<uint8_t>& into) {
   into.insert(into.end(), out_.begin(), out_.end());
   out_.clear();
 }
 
-void PioneerServer::reset_motion() {
+void ArcosServer::reset_motion() {
   trans_mode_ = TransMode::Velocity;
   rot_mode_ = RotMode::Velocity;
   v_set_ = w_set_ = left_set_ = right_set_ = 0.0;
 }
 
-void PioneerServer::handle(const arcos::Packet& p) {
+void ArcosServer::handle(const arcos::Packet& p) {
   last_rx_ = now_;  // any valid frame is traffic for the watchdog
   if (halted_) {
     halted_ = false;
@@ -93,7 +93,7 @@ void PioneerServer::handle(const arcos::Packet& p) {
   else handle_closed(*c, p);
 }
 
-void PioneerServer::handle_closed(const arcos::Command& c, const arcos::Packet& p) {
+void ArcosServer::handle_closed(const arcos::Command& c, const arcos::Packet& p) {
   const bool bare = c.arg == arcos::Command::Arg::None;
   if (c.number == arcos::kSync0 && bare) {
     send(p);  // echoed verbatim
@@ -118,7 +118,7 @@ void PioneerServer::handle_closed(const arcos::Command& c, const arcos::Packet& 
   ++counters_.commands;
 }
 
-void PioneerServer::handle_open(const arcos::Command& c) {
+void ArcosServer::handle_open(const arcos::Command& c) {
   using arcos::Cmd;
   const double mm = 1e-3;
   const int v = c.value;
@@ -199,7 +199,7 @@ void PioneerServer::handle_open(const arcos::Command& c) {
   ++counters_.commands;
 }
 
-void PioneerServer::targets(double& v, double& w) {
+void ArcosServer::targets(double& v, double& w) {
   v = w = 0.0;
   if (!open_ || !motors_ || halted_) return;
   const DriveLimits& lim = drive_.limits;
@@ -236,7 +236,7 @@ void PioneerServer::targets(double& v, double& w) {
   }
 }
 
-void PioneerServer::step(int64_t now_ns) {
+void ArcosServer::step(int64_t now_ns) {
   while (now_ < now_ns) {
     int64_t next = std::min(now_ns, now_ + kMaxSubstepNs);
     if (open_) next = std::min(next, next_sip_);
@@ -268,7 +268,7 @@ void PioneerServer::step(int64_t now_ns) {
   }
 }
 
-void PioneerServer::send_sip() {
+void ArcosServer::send_sip() {
   const Pose2& odo = drive_.odometry();
   const double vel_mm = 1e3 / params_.vel_conv;
   arcos::Sip& s = sip_;

@@ -1,6 +1,6 @@
 #pragma once
 // The simulated Pioneer on a pseudo-terminal: a client opens device() (e.g. /dev/pts/7, or the optional
-// symlink) as it would the robot's serial port and speaks ARCOS; the PioneerServer behind it runs on
+// symlink) as it would the robot's serial port and speaks ARCOS; the ArcosServer behind it runs on
 // simulated time.
 //
 // Two ways to run it:
@@ -25,7 +25,7 @@
 #include <vector>
 
 #include "mrnav/core/time.hpp"
-#include "mrnav/sim/pioneer_server.hpp"
+#include "mrnav/sim/arcos_server.hpp"
 
 namespace mrnav::sim {
 
@@ -58,7 +58,7 @@ class PtyLink {
   std::filesystem::path link_;
 };
 
-class SimPioneer {
+class PioneerPty {
  public:
   struct Status {
     int64_t now_ns = 0;
@@ -66,12 +66,12 @@ class SimPioneer {
     Pose2 true_pose;  // world
     Pose2 odometry;   // the robot's own odometry frame (what the SIPs report)
     double v = 0.0, w = 0.0;
-    PioneerServer::Counters counters;
+    ArcosServer::Counters counters;
     uint64_t bytes_not_sent = 0;  // output the pty refused (no client reading)
   };
 
-  explicit SimPioneer(const Scenario& scenario, const std::filesystem::path& link = {});
-  ~SimPioneer();
+  explicit PioneerPty(const Scenario& scenario, const std::filesystem::path& link = {});
+  ~PioneerPty();
 
   const std::string& device() const { return pty_.slave_path(); }
   const std::filesystem::path& link() const { return pty_.link(); }
@@ -98,7 +98,7 @@ class SimPioneer {
   void flush_locked();
 
   mutable std::mutex mutex_;
-  PioneerServer server_;
+  ArcosServer server_;
   PtyLink pty_;
   std::vector<uint8_t> in_, out_;
   uint64_t bytes_not_sent_ = 0;

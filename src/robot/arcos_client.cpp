@@ -1,4 +1,4 @@
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -28,14 +28,14 @@ const char* to_string(ConnectState s) {
   return "?";
 }
 
-Pioneer::Pioneer(std::unique_ptr<ByteStream> stream, PioneerOptions options)
+ArcosClient::ArcosClient(std::unique_ptr<ByteStream> stream, ArcosClientOptions options)
     : stream_(std::move(stream)), options_(std::move(options)) {
   // A SIP's reading count is one byte: with room for 255 the motor thread never allocates here.
   sip_.sonars.reserve(255);
   params_ = arcos::params_for_subclass(options_.fallback_subclass).value_or(*arcos::params_for_subclass("p3dx-sh"));
 }
 
-Pioneer::Counters Pioneer::counters() const {
+ArcosClient::Counters ArcosClient::counters() const {
   Counters c = counters_;
   c.reader = reader_.counters();
   return c;
@@ -44,20 +44,20 @@ Pioneer::Counters Pioneer::counters() const {
 // ---------------------------------------------------------------------------------------------------
 // Handshake
 
-void Pioneer::send_sync(uint8_t n, int64_t now_ns) {
+void ArcosClient::send_sync(uint8_t n, int64_t now_ns) {
   awaiting_ = n;
   deadline_ns_ = now_ns + int64_t{options_.sync_timeout_ms} * kMs;
   send(arcos::command(n), now_ns);
 }
 
-void Pioneer::restart_sync(int64_t now_ns) {
+void ArcosClient::restart_sync(int64_t now_ns) {
   stream_->flush_input();
   reader_.discard_partial();
   connect_state_ = ConnectState::Syncing;
   send_sync(arcos::kSync0, now_ns);
 }
 
-void Pioneer::start_connect(int64_t now_ns) {
+void ArcosClient::start_connect(int64_t now_ns) {
   attempts_ = 0;
   baud_index_ = 0;
   failure_.clear();
@@ -72,12 +72,12 @@ void Pioneer::start_connect(int64_t now_ns) {
   restart_sync(now_ns);
 }
 
-void Pioneer::fail(std::string why) {
+void ArcosClient::fail(std::string why) {
   connect_state_ = ConnectState::Failed;
   failure_ = std::move(why);
 }
 
-ConnectState Pioneer::step_connect(int64_t now_ns) {
+ConnectState ArcosClient::step_connect(int64_t now_ns) {
   if (connect_state_ == ConnectState::Connected || connect_state_ == ConnectState::Failed ||
       connect_state_ == ConnectState::Idle)
     return connect_state_;
@@ -122,7 +122,7 @@ ConnectState Pioneer::step_connect(int64_t now_ns) {
   return connect_state_;
 }
 
-std::optional<std::string> Pioneer::connect(const Clock& clock) {
+std::optional<std::string> ArcosClient::connect(const Clock& clock) {
   start_connect(clock.now_ns());
   for (;;) {
     const int64_t now = clock.now_ns();
@@ -134,7 +134,7 @@ std::optional<std::string> Pioneer::connect(const Clock& clock) {
   }
 }
 
-void Pioneer::after_sync2(const Packet& p, int64_t now_ns) {
+void ArcosClient::after_sync2(const Packet& p, int64_t now_ns) {
   auto info = arcos::parse_sync2(p);
   if (!info) {
     ++counters_.sync_restarts;
@@ -168,7 +168,7 @@ void Pioneer::after_sync2(const Packet& p, int64_t now_ns) {
 // ---------------------------------------------------------------------------------------------------
 // Input
 
-bool Pioneer::poll(int64_t now_ns) {
+bool ArcosClient::poll(int64_t now_ns) {
   if (!link_ok()) return false;
   uint8_t buf[512];
   for (;;) {
@@ -184,7 +184,7 @@ bool Pioneer::poll(int64_t now_ns) {
   return true;
 }
 
-void Pioneer::ingest(std::span<const uint8_t> bytes, int64_t now_ns) {
+void ArcosClient::ingest(std::span<const uint8_t> bytes, int64_t now_ns) {
   if (bytes.empty()) return;
   counters_.bytes_received += bytes.size();
   // ARIA drops a frame whose bytes stop for more than 100 ms: a lost byte would otherwise make the reader
@@ -198,7 +198,7 @@ void Pioneer::ingest(std::span<const uint8_t> bytes, int64_t now_ns) {
   }
 }
 
-void Pioneer::handle(const Packet& p, int64_t now_ns) {
+void ArcosClient::handle(const Packet& p, int64_t now_ns) {
   const uint8_t type = p.type();
   if ((type == arcos::kResetPacket || type == arcos::kMaintenancePacket) &&
       (connect_state_ == ConnectState::Opening || connect_state_ == ConnectState::Connected)) {
@@ -257,7 +257,7 @@ void Pioneer::handle(const Packet& p, int64_t now_ns) {
   }
 }
 
-void Pioneer::handle_sip(const Packet& p, int64_t now_ns) {
+void ArcosClient::handle_sip(const Packet& p, int64_t now_ns) {
   auto parsed = arcos::parse_sip(p, sip_);
   if (!parsed) {
     ++counters_.bad_sips;
@@ -287,13 +287,13 @@ void Pioneer::handle_sip(const Packet& p, int64_t now_ns) {
 // ---------------------------------------------------------------------------------------------------
 // Output
 
-void Pioneer::link_failed(const IoResult& r, const char* doing) {
+void ArcosClient::link_failed(const IoResult& r, const char* doing) {
   io_failed_ = true;
   if (!link_error_.empty()) return;
   link_error_ = fmt::format("serial link {} while {}", describe(r), doing);
 }
 
-bool Pioneer::send(const Packet& p, int64_t now_ns) {
+bool ArcosClient::send(const Packet& p, int64_t now_ns) {
   if (io_failed_) return false;
   const IoResult r = stream_->write(p.bytes(), options_.write_timeout_ms);
   counters_.bytes_sent += r.bytes;
@@ -308,7 +308,7 @@ bool Pioneer::send(const Packet& p, int64_t now_ns) {
   return false;
 }
 
-std::pair<int, int> Pioneer::velocity_units(double v_mps, double w_radps) const {
+std::pair<int, int> ArcosClient::velocity_units(double v_mps, double w_radps) const {
   if (!std::isfinite(v_mps) || !std::isfinite(w_radps)) v_mps = w_radps = 0.0;
   if (options_.drive == DriveMode::VelRvel)
     return {static_cast<int>(std::lround(std::clamp(v_mps * 1000.0, -32767.0, 32767.0))),
@@ -320,7 +320,7 @@ std::pair<int, int> Pioneer::velocity_units(double v_mps, double w_radps) const 
           static_cast<int>(std::clamp(std::lround((v + d) / div), -128L, 127L))};
 }
 
-bool Pioneer::send_velocity(double v_mps, double w_radps, int64_t now_ns) {
+bool ArcosClient::send_velocity(double v_mps, double w_radps, int64_t now_ns) {
   const auto [a, b] = velocity_units(v_mps, w_radps);
   bool ok;
   if (options_.drive == DriveMode::VelRvel) {
@@ -333,9 +333,9 @@ bool Pioneer::send_velocity(double v_mps, double w_radps, int64_t now_ns) {
   return ok;
 }
 
-bool Pioneer::pulse(int64_t now_ns) { return send(arcos::command(Cmd::Pulse), now_ns); }
+bool ArcosClient::pulse(int64_t now_ns) { return send(arcos::command(Cmd::Pulse), now_ns); }
 
-bool Pioneer::shutdown(int64_t now_ns) {
+bool ArcosClient::shutdown(int64_t now_ns) {
   bool ok = send_velocity(0.0, 0.0, now_ns);
   ok = send(arcos::command(Cmd::Stop), now_ns) && ok;
   ok = send(arcos::command(Cmd::Close), now_ns) && ok;
