@@ -204,15 +204,15 @@ void FlowGridExtension::setup(gpu::Context& ctx, const std::vector<pipeline::Lev
   camera.mount = config_.camera.mount;
   ego::Bases bases = config_.ego.bases.empty() ? ego::prior_bases(camera.intrinsics, camera.mount)
                                                : ego::load_bases(config_.ego.bases, camera.intrinsics);
-  s_ = std::make_unique<State>(ctx, w, h, flow_params_, camera, std::move(bases), ego_params(config_));
-  s_->mount = camera.mount;
-  s_->band = flow_grid_params(config_);
+  impl_ = std::make_unique<State>(ctx, w, h, flow_params_, camera, std::move(bases), ego_params(config_));
+  impl_->mount = camera.mount;
+  impl_->band = flow_grid_params(config_);
   spdlog::info("flow-grid: TV-L1 {}x{} (preset {}), egomotion from the flow, scale from {}", w, h,
                config_.flow.preset, config_.ego.scale == "odometry" ? "odometry" : "the bases");
 }
 
 bool FlowGridExtension::is_keyframe(const pipeline::GpuFrame& frame) {
-  State& s = *s_;
+  State& s = *impl_;
   if (frame.robot) s.odometry.observe(*frame.robot);
   const std::optional<Pose2> pose = s.odometry.at(frame.stamp.t_ns);
   const std::optional<Pose2> previous = s.previous_pose;
@@ -235,7 +235,7 @@ bool FlowGridExtension::is_keyframe(const pipeline::GpuFrame& frame) {
 }
 
 void FlowGridExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame) {
-  State& s = *s_;
+  State& s = *impl_;
   const gpu::Buffer& level0 = frame.current->levels[0];
   s.key = is_keyframe(frame);
   s.pair = false;
@@ -273,7 +273,7 @@ void FlowGridExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& 
 }
 
 void FlowGridExtension::collect(const pipeline::GpuFrame& frame, pipeline::GpuOutput& out) {
-  State& s = *s_;
+  State& s = *impl_;
   if (!s.key) {
     last_ = {};
     hand_out(out);
@@ -341,7 +341,7 @@ void FlowGridExtension::collect(const pipeline::GpuFrame& frame, pipeline::GpuOu
 }
 
 void FlowGridExtension::hand_out(pipeline::GpuOutput& out) const {
-  const State& s = *s_;
+  const State& s = *impl_;
   FlowDepthOutput& o = out.output_of<FlowDepthOutput>();
   o.depth_m = s.depth;  // same size every time: the copy reuses the output's storage
   o.intrinsics = s.pipe.depth().intrinsics();
@@ -366,20 +366,20 @@ void FlowGridExtension::add_pictures(pipeline::PictureInputs& in) const {
 }
 
 FlowField FlowGridExtension::flow() const {
-  if (!s_ || !s_->have_flow) return FlowField();
-  FlowField f(s_->flow.width(), s_->flow.height());
-  gpu::download(s_->ctx, s_->flow.u(), f.u.pixels());
-  gpu::download(s_->ctx, s_->flow.v(), f.v.pixels());
+  if (!impl_ || !impl_->have_flow) return FlowField();
+  FlowField f(impl_->flow.width(), impl_->flow.height());
+  gpu::download(impl_->ctx, impl_->flow.u(), f.u.pixels());
+  gpu::download(impl_->ctx, impl_->flow.v(), f.v.pixels());
   return f;
 }
 
 FlowField FlowGridExtension::translational_flow() const {
-  return s_ ? s_->pipe.depth().translational_flow() : FlowField();
+  return impl_ ? impl_->pipe.depth().translational_flow() : FlowField();
 }
 
 ImageF FlowGridExtension::inverse_depth() const {
-  if (!s_) return ImageF();
-  const ImageF depth = s_->pipe.depth().fused_depth();
+  if (!impl_) return ImageF();
+  const ImageF depth = impl_->pipe.depth().fused_depth();
   ImageF rho(depth.width(), depth.height());
   for (size_t i = 0; i < depth.size(); ++i) rho[i] = depth[i] > 0.0f ? 1.0f / depth[i] : 0.0f;
   return rho;

@@ -191,16 +191,16 @@ struct LineRegistrar::Work {
 
 LineRegistrar::LineRegistrar(std::vector<Line3> goal, const Intrinsics& k, const CameraMount& mount,
                              const LineRegParams& p)
-    : goal_(std::move(goal)), k_(k), mount_(mount), p_(p), w_(std::make_unique<Work>()) {
+    : goal_(std::move(goal)), k_(k), mount_(mount), p_(p), impl_(std::make_unique<Work>()) {
   const Eigen::Isometry3d cr = mount.robot_from_camera().inverse();
-  w_->rcr = cr.linear();
-  w_->tcr = cr.translation();
+  impl_->rcr = cr.linear();
+  impl_->tcr = cr.translation();
   std::vector<std::pair<double, int>> by_length;
   for (size_t i = 0; i < goal_.size(); ++i) by_length.emplace_back(-(goal_[i].b - goal_[i].a).norm(), int(i));
   std::sort(by_length.begin(), by_length.end());
-  for (size_t i = 0; i < by_length.size() && int(i) < p_.search_targets; ++i) w_->search_lines.push_back(by_length[i].second);
-  w_->targets.reserve(goal_.size());
-  w_->dt.resize(kBins);
+  for (size_t i = 0; i < by_length.size() && int(i) < p_.search_targets; ++i) impl_->search_lines.push_back(by_length[i].second);
+  impl_->targets.reserve(goal_.size());
+  impl_->dt.resize(kBins);
 }
 
 LineRegistrar::~LineRegistrar() = default;
@@ -248,7 +248,7 @@ struct Geometry {
 }  // namespace
 
 std::optional<LineRegFit> LineRegistrar::register_from(std::span<const match::Line> current, const Pose2& start) {
-  Work& w = *w_;
+  Work& w = *impl_;
   const Geometry geo{k_, w.rcr, w.tcr};
   const double xmax = k_.width - 1.0, ymax = k_.height - 1.0;
 
@@ -447,7 +447,7 @@ std::optional<LineRegFit> LineRegistrar::register_from(std::span<const match::Li
 }
 
 void LineRegistrar::prepare_chamfer(std::span<const match::Line> current) {
-  Work& w = *w_;
+  Work& w = *impl_;
   w.dt_w = (k_.width + (1 << kDtShift) - 1) >> kDtShift;
   w.dt_h = (k_.height + (1 << kDtShift) - 1) >> kDtShift;
   const double s = 1.0 / (1 << kDtShift);
@@ -466,7 +466,7 @@ void LineRegistrar::prepare_chamfer(std::span<const match::Line> current) {
 }
 
 double LineRegistrar::chamfer_score(const Pose2& g, double tau_px) const {
-  const Work& w = *w_;
+  const Work& w = *impl_;
   const Geometry geo{k_, w.rcr, w.tcr};
   Eigen::Matrix3d a;
   Eigen::Vector3d b;
@@ -495,7 +495,7 @@ double LineRegistrar::chamfer_score(const Pose2& g, double tau_px) const {
 }
 
 std::optional<LineRegFit> LineRegistrar::search(std::span<const match::Line> current) {
-  Work& w = *w_;
+  Work& w = *impl_;
   if (current.size() < 3 || w.search_lines.empty()) return std::nullopt;
   prepare_chamfer(current);
   auto apart = [&](const Pose2& a, const Pose2& b) {

@@ -76,16 +76,16 @@ FlfExtension::~FlfExtension() = default;
 void FlfExtension::setup(gpu::Context& ctx, const std::vector<pipeline::LevelSize>& sizes, uint32_t) {
   const int w = sizes.at(0).width, h = sizes.at(0).height;
   const size_t n = size_t(w) * size_t(h);
-  b_ = std::make_unique<Buffers>();
-  b_->kernel = gpu::Kernel(ctx, gpu::KernelDesc{.shader = gpu::ShaderId::flf_label, .buffers = 3,
+  impl_ = std::make_unique<Buffers>();
+  impl_->kernel = gpu::Kernel(ctx, gpu::KernelDesc{.shader = gpu::ShaderId::flf_label, .buffers = 3,
                                                 .push_bytes = sizeof(match::FlfPush)});
-  b_->label = gpu::StagedBuffer(ctx, n * 4, gpu::MemoryUse::Readback);
-  b_->grad = gpu::StagedBuffer(ctx, n * 8, gpu::MemoryUse::Readback);
-  b_->width = w, b_->height = h;
+  impl_->label = gpu::StagedBuffer(ctx, n * 4, gpu::MemoryUse::Readback);
+  impl_->grad = gpu::StagedBuffer(ctx, n * 8, gpu::MemoryUse::Readback);
+  impl_->width = w, impl_->height = h;
 }
 
 void FlfExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame) {
-  Buffers& b = *b_;
+  Buffers& b = *impl_;
   const size_t n = size_t(b.width) * size_t(b.height);
   cmd.dispatch(b.kernel, {frame.current->levels[0], b.label.device(), b.grad.device()},
                gpu::CommandList::cover(b.kernel, uint32_t(b.width), uint32_t(b.height)),
@@ -95,7 +95,7 @@ void FlfExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame
 }
 
 void FlfExtension::collect(const pipeline::GpuFrame&, pipeline::GpuOutput& out) {
-  const Buffers& b = *b_;
+  const Buffers& b = *impl_;
   const size_t n = size_t(b.width) * size_t(b.height);
   auto& lp = out.output_of<LinePixels>();
   lp.width = b.width, lp.height = b.height;

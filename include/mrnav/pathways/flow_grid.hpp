@@ -90,7 +90,7 @@ class FlowGridExtension final : public pipeline::GpuExtension, public pipeline::
   struct State;
   pipeline::DaemonConfig config_;
   vision::TvL1Params flow_params_;
-  std::unique_ptr<State> s_;
+  std::unique_ptr<State> impl_;
   Last last_;
   struct Pictures {
     FlowField flow, translational;

@@ -135,7 +135,7 @@ class LineRegistrar {
   Intrinsics k_;
   CameraMount mount_;
   LineRegParams p_;
-  std::unique_ptr<Work> w_;
+  std::unique_ptr<Work> impl_;
 };
 
 }  // namespace mrnav::pathways

@@ -85,7 +85,7 @@ class FlfExtension final : public pipeline::GpuExtension {
  private:
   struct Buffers;
   match::FlfParams params_;
-  std::unique_ptr<Buffers> b_;
+  std::unique_ptr<Buffers> impl_;
 };
 
 // A pathway built for a goal, with handles on its parts for the simulation runner and goal recording.
