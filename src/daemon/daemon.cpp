@@ -20,6 +20,24 @@
 
 namespace mrnav::daemon {
 
+using pipeline::CaptureResult;
+using pipeline::CaptureStatus;
+using pipeline::DaemonConfig;
+using pipeline::Frame;
+using pipeline::FrameStep;
+using pipeline::GpuOutput;
+using pipeline::MotorCommand;
+using pipeline::MotorLoop;
+using pipeline::MotorThread;
+using pipeline::Pathway;
+using pipeline::dump_lines;
+using pipeline::motor_options;
+using pipeline::motors_marker;
+using pipeline::open_source;
+using pipeline::pioneer_options;
+using pipeline::state_dir;
+using pipeline::summary_line;
+
 namespace {
 
 constexpr int64_t kMs = 1'000'000;
@@ -63,7 +81,7 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock, Pathway pathway)
   outputs_.resize(output_queue_.pool_size());
 
   notify("STATUS=starting: robot handshake");
-  robot::PioneerOptions popt = pioneer_options(config_);
+  robot::ArcosClientOptions popt = pioneer_options(config_);
   if (popt.enable_motors) {
     const std::filesystem::path dir = state_dir(config_);
     if (dir.empty()) {
@@ -373,7 +391,7 @@ int Daemon::run() {
     if (summary_period > 0 && now >= next_summary) {
       profile_.dropped_queue.store(frame_queue_.dropped() + output_queue_.dropped());
       // The driver is the motor thread's: its state and counters come through the mailboxes.
-      robot::Pioneer::Counters c;
+      robot::ArcosClient::Counters c;
       robot::RobotState st;
       robot_counters_.read(c);
       main_state_.read(st);

@@ -17,7 +17,7 @@
 
 #include "mrnav/core/error.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 namespace {
 
@@ -499,4 +499,4 @@ std::string V4l2Source::describe() const {
                      bytesperline_, maps_.size());
 }
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

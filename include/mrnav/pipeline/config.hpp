@@ -26,9 +26,9 @@
 #include "mrnav/pipeline/gpu_stage.hpp"
 #include "mrnav/pipeline/motor.hpp"
 #include "mrnav/pipeline/source.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 struct DaemonConfig {
   std::string file;  // where it was read from
@@ -237,11 +237,11 @@ std::map<std::string, std::string> config_values(const DaemonConfig& config);
 // The reference tables of docs/configuration.md (markdown, one table per section).
 std::string config_reference();
 
-robot::PioneerOptions pioneer_options(const DaemonConfig& config);
+robot::ArcosClientOptions pioneer_options(const DaemonConfig& config);
 MotorOptions motor_options(const DaemonConfig& config);
 // robot.state_dir, else $STATE_DIRECTORY (its first entry), else empty.
 std::filesystem::path state_dir(const DaemonConfig& config);
 // The marker a run that enabled the motors leaves until it ends cleanly.
 std::filesystem::path motors_marker(const std::filesystem::path& state_dir);
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline

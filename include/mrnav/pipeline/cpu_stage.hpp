@@ -23,9 +23,9 @@
 #include "mrnav/pipeline/gpu_stage.hpp"
 #include "mrnav/pipeline/source.hpp"
 #include "mrnav/pipeline/stage_profile.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 
-namespace mrnav::daemon {
+namespace mrnav::pipeline {
 
 // Matcher/controller -> motor thread, through a Latest<MotorCommand> mailbox.
 struct MotorCommand {
@@ -119,4 +119,4 @@ class CpuStage {
   bool timing_ = true;
 };
 
-}  // namespace mrnav::daemon
+}  // namespace mrnav::pipeline
