@@ -106,7 +106,7 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock, Pathway pathway)
   }
   auto stream = robot::open_stream(config_.robot.port, config_.robot.baud);
   spdlog::info("robot: connecting on {}", stream->name());
-  robot_ = std::make_unique<robot::Pioneer>(std::move(stream), popt);
+  robot_ = std::make_unique<robot::ArcosClient>(std::move(stream), popt);
   if (auto connected = robot_->connect(clock_); !connected) throw Error(fmt::format("robot: {}", connected.error()));
   const auto& st = robot_->state();
   spdlog::info("robot: open, battery {:.1f} V, motors {}, odometry ({:.3f}, {:.3f}, {:.1f} deg)", st.battery_v,

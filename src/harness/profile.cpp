@@ -33,6 +33,8 @@
 
 namespace mrnav::harness {
 
+using pathways::group_lines;
+
 using nav::Goal;
 using nav::load_goal;
 using pathways::FlfExtension;

@@ -218,7 +218,7 @@ match::LineSet detect_goal_lines(const pipeline::DaemonConfig& config, const pip
   return lines;
 }
 
-void group_lines(match::FlfGrouper& grouper, const daemon::GpuOutput& frame, const match::FlfParams& params, int keep,
+void group_lines(match::FlfGrouper& grouper, const pipeline::GpuOutput& frame, const match::FlfParams& params, int keep,
                  match::LineSet& lines) {
   lines.clear();
   const LinePixels* lp = frame.output<LinePixels>();
@@ -227,4 +227,4 @@ void group_lines(match::FlfGrouper& grouper, const daemon::GpuOutput& frame, con
   keep_longest(lines, keep);
 }
 
-}  // namespace mrnav::nav
+}  // namespace mrnav::pathways

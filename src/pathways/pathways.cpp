@@ -62,16 +62,16 @@ match::FlfParams flf_params(const pipeline::DaemonConfig& c) {
 
 FlfExtension::FlfExtension(const match::FlfParams& params) : params_(params) { params_.validate(); }
 
-void FlfExtension::setup(gpu::Context& ctx, const std::vector<daemon::LevelSize>& sizes, uint32_t) {
+void FlfExtension::setup(gpu::Context& ctx, const std::vector<pipeline::LevelSize>& sizes, uint32_t) {
   stage_.emplace(ctx, sizes.at(0).width, sizes.at(0).height);
 }
 
-void FlfExtension::record(gpu::CommandList& cmd, const daemon::GpuFrame& frame) {
+void FlfExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& frame) {
   stage_->record(cmd, frame.current->levels[0], stage_->max_width(), stage_->max_height(), params_);
   cmd.mark("flf");
 }
 
-void FlfExtension::collect(const daemon::GpuFrame&, daemon::GpuOutput& out) {
+void FlfExtension::collect(const pipeline::GpuFrame&, pipeline::GpuOutput& out) {
   stage_->read(out.output_of<LinePixels>());
 }
 

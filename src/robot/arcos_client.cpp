@@ -122,7 +122,7 @@ ConnectState ArcosClient::step_connect(int64_t now_ns) {
   return connect_state_;
 }
 
-Expected<> Pioneer::connect(const Clock& clock) {
+Expected<> ArcosClient::connect(const Clock& clock) {
   start_connect(clock.now_ns());
   for (;;) {
     const int64_t now = clock.now_ns();

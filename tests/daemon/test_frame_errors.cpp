@@ -14,11 +14,11 @@
 #include "mrnav/match/grid_match.hpp"
 #include "mrnav/pipeline/frame_step.hpp"
 #include "mrnav/robot/arcos.hpp"
-#include "mrnav/robot/pioneer.hpp"
+#include "mrnav/robot/arcos_client.hpp"
 #include "test_support.hpp"
 
 using namespace mrnav;
-using namespace mrnav::daemon;
+using namespace mrnav::pipeline;
 
 namespace {
 
@@ -55,7 +55,7 @@ static_assert(is_expected_failure<decltype(std::declval<const match::GridMatcher
 static_assert(fails_with_failure(&match::match_advice));
 static_assert(fails_with_failure(&match::FlfDetector::detect));
 static_assert(fails_with_failure(&robot::arcos::parse_command) && fails_with_failure(&robot::arcos::parse_sip));
-static_assert(fails_with_failure(&robot::Pioneer::connect));
+static_assert(fails_with_failure(&robot::ArcosClient::connect));
 
 // What a frame loop does with any stage's result: keep the failure (the one handler for all of them).
 struct Failures {
@@ -100,10 +100,10 @@ TEST_F(FrameErrorTest, GpuMatcherLineAndRobotFailuresArriveAsOneTypeWithTheirMes
   robot::arcos::Sip sip;
   EXPECT_FALSE(failures.keep(robot::arcos::parse_sip(robot::arcos::command(robot::arcos::Cmd::Pulse), sip)));
   auto pair = robot::make_stream_pair();
-  robot::PioneerOptions o;
+  robot::ArcosClientOptions o;
   o.sync_timeout_ms = 20;
   o.sync_attempts = 2;
-  robot::Pioneer silent(std::move(pair.a), o);
+  robot::ArcosClient silent(std::move(pair.a), o);
   EXPECT_FALSE(failures.keep(silent.connect(clock)));
 
   ASSERT_EQ(failures.messages.size(), 7u);

@@ -24,17 +24,17 @@ TEST_F(FlfExtensionTest, GivesTheDetectorsPixelsOnYorkUrban) {
   const ImageU8 img = io::read_gray(path);
   const match::FlfParams params;
 
-  daemon::Frame frame;
+  pipeline::Frame frame;
   frame.shape(img.width(), img.height(), vision::PixelFormat::Grey, img.width());
   std::copy(img.pixels().begin(), img.pixels().end(), frame.pixels.begin());
-  std::vector<std::unique_ptr<daemon::GpuExtension>> ext;
-  ext.push_back(std::make_unique<nav::FlfExtension>(params));
-  daemon::GpuStage stage(ctx(), daemon::PyramidShape{img.width(), img.height(), 1, 0.5}, Intrinsics{},
+  std::vector<std::unique_ptr<pipeline::GpuExtension>> ext;
+  ext.push_back(std::make_unique<pathways::FlfExtension>(params));
+  pipeline::GpuStage stage(ctx(), pipeline::PyramidShape{img.width(), img.height(), 1, 0.5}, Intrinsics{},
                          std::move(ext));
-  daemon::GpuOutput out;
+  pipeline::GpuOutput out;
   auto r = stage.process(frame, out);
   ASSERT_TRUE(r) << r.error();
-  const nav::LinePixels* lp = out.output<nav::LinePixels>();
+  const pathways::LinePixels* lp = out.output<pathways::LinePixels>();
   ASSERT_NE(lp, nullptr);
 
   match::FlfDetector det(ctx(), params, img.width(), img.height());

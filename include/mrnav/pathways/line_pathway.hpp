@@ -58,10 +58,10 @@ std::unique_ptr<pipeline::Matcher> make_line_matcher(const pipeline::DaemonConfi
 
 // The lines the pathway keeps from a processed frame: FLF grouping of its line pixels, the longest
 // matcher.line_max_lines.
-match::LineSet detect_goal_lines(const daemon::DaemonConfig& config, const daemon::GpuOutput& frame);
+match::LineSet detect_goal_lines(const pipeline::DaemonConfig& config, const pipeline::GpuOutput& frame);
 // The same into `lines` with a grouper that keeps its work arrays between calls (the profiler's frame
 // loop): the `keep` longest, none without line pixels.
-void group_lines(match::FlfGrouper& grouper, const daemon::GpuOutput& frame, const match::FlfParams& params, int keep,
+void group_lines(match::FlfGrouper& grouper, const pipeline::GpuOutput& frame, const match::FlfParams& params, int keep,
                  match::LineSet& lines);
 
 }  // namespace mrnav::pathways

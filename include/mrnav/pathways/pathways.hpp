@@ -31,7 +31,7 @@
 #include "mrnav/nav/controller.hpp"
 #include "mrnav/nav/goal.hpp"
 
-namespace mrnav::nav {
+namespace mrnav::pathways {
 
 // Names accepted by --pathway and pipeline.pathway.
 inline const std::vector<std::string> kPathways = {"flow-grid", "depth-grid", "lines"};
@@ -60,7 +60,7 @@ match::FlfParams flf_params(const pipeline::DaemonConfig& config);
 
 // The FLF per-pixel stage at the working size (match::FlfPixelView's layout): per pixel a label word
 // (bits 0-7 bucket in partition A, 8-15 in B, 0xFF none) and the gradient (gx, gy).
-struct LinePixels final : daemon::ExtensionOutput, match::FlfPixels {};
+struct LinePixels final : pipeline::ExtensionOutput, match::FlfPixels {};
 
 // GPU extension: the FLF per-pixel stage on level 0 of this frame's pyramid, into its LinePixels
 // (GpuOutput::output<LinePixels>()). Marks "flf".
