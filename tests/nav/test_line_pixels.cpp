@@ -33,7 +33,7 @@ TEST_F(FlfExtensionTest, GivesTheDetectorsPixelsOnYorkUrban) {
                          std::move(ext));
   pipeline::GpuOutput out;
   auto r = stage.process(frame, out);
-  ASSERT_TRUE(r) << r.error();
+  ASSERT_TRUE(r) << r.error().what;
   const pathways::LinePixels* lp = out.output<pathways::LinePixels>();
   ASSERT_NE(lp, nullptr);
 
