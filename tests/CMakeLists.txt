@@ -40,7 +40,7 @@ foreach(binary test_gpu test_image_ops test_tvl1_flow test_gpu_stage test_egomot
         test_ego_sim_sequence test_flf test_nav_flow_grid test_mrnavd test_profile_cli)
   add_test(NAME gpu.discrete_path.${binary} COMMAND ${binary})
   set_tests_properties(gpu.discrete_path.${binary} PROPERTIES
-                       ENVIRONMENT "MRNAV_UNIFIED_MEMORY=0;MRNAV_POISON_BUFFERS=1;MRNAV_EXPECT_DISCRETE_PATH=1;MRNAV_SCRATCH_DIR=${CMAKE_BINARY_DIR}/scratch-discrete-path"
+                       ENVIRONMENT "MRNAV_UNIFIED_MEMORY=0;MRNAV_POISON_BUFFERS=1;MRNAV_EXPECT_DISCRETE_PATH=1;MRNAV_SCRATCH_TAG=-dp"
                        LABELS "gpu;discrete_path")
 endforeach()
 # The daemon's tests measure real-time behaviour: alone, as their own entries are.

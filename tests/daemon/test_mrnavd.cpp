@@ -17,6 +17,7 @@
 #include <fstream>
 #include <mutex>
 #include <sstream>
+#include <stdexcept>
 #include <thread>
 
 #include <fmt/core.h>
@@ -262,7 +263,15 @@ TEST(Mrnavd, StopRobotHelperStopsARobotLeftDriving) {
     for (int i = 0; i < 50 && robot.v_mm_s() != 300; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
   ASSERT_EQ(robot.v_mm_s(), 300);
-  const size_t before = robot.received().size();
+  // The session's last packets (the rotation after the velocity) may still be in flight: count from
+  // when nothing more arrives.
+  size_t before = robot.received().size();
+  for (int i = 0; i < 20; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const size_t now = robot.received().size();
+    if (now == before) break;
+    before = now;
+  }
   ::setenv("SERVICE_RESULT", "success", 1);
   Child clean({kStopHelper, "--config", kShippedConfig, "--serial", robot.slave_path()}, scratch / "clean.log");
   EXPECT_EQ(clean.wait_exit(10000), 0) << clean.output();
@@ -604,8 +613,10 @@ struct NotifySocket {
     fd = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
     sockaddr_un a{};
     a.sun_family = AF_UNIX;
+    if (path.size() >= sizeof a.sun_path) throw std::runtime_error("notify socket path too long: " + path);
     std::snprintf(a.sun_path, sizeof a.sun_path, "%s", path.c_str());
-    ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0)
+      throw std::runtime_error("cannot bind the notify socket " + path);
     reader = std::thread([this] {
       char buf[4096];
       while (!stop) {

@@ -103,10 +103,11 @@ std::filesystem::path scratch_dir() {
   std::string name = info ? fmt::format("{}.{}", info->test_suite_name(), info->name()) : "mrnav-test";
   for (auto& c : name)
     if (c == '/') c = '_';
-  // MRNAV_SCRATCH_DIR gives a second ctest entry of the same binary (gpu.discrete_path.*) its own
-  // folders, so that the two can run side by side under ctest -j.
-  const char* root = std::getenv("MRNAV_SCRATCH_DIR");
-  fs::path dir = (root && *root ? fs::path(root) : fs::temp_directory_path() / "mrnav-tests") / name;
+  // MRNAV_SCRATCH_TAG gives a second ctest entry of the same binary (gpu.discrete_path.*) its own
+  // folders, so that the two can run side by side under ctest -j. Kept short: the daemon tests bind
+  // Unix sockets in these folders (108 bytes at most).
+  const char* tag = std::getenv("MRNAV_SCRATCH_TAG");
+  fs::path dir = fs::temp_directory_path() / (std::string("mrnav-tests") + (tag ? tag : "")) / name;
   std::error_code ec;
   fs::remove_all(dir, ec);
   fs::create_directories(dir);
