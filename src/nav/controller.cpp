@@ -9,43 +9,8 @@
 namespace mrnav::nav {
 
 ControllerParams controller_params(const pipeline::DaemonConfig& config) {
-  const auto& c = config.controller;
-  ControllerParams p;
-  p.k_rho = c.k_rho, p.k_alpha = c.k_alpha, p.k_beta = c.k_beta;
-  p.max_speed_mps = c.max_speed_mps;
-  p.min_speed_mps = c.min_speed_mps;
-  p.max_turn_rate_radps = deg2rad(c.max_turn_rate_degps);
-  p.min_turn_rate_radps = deg2rad(c.min_turn_rate_degps);
-  p.turn_in_place_rad = deg2rad(c.turn_in_place_deg);
-  p.arrive_m = c.arrive_m;
-  p.approach_m = c.approach_m;
-  p.stop_position_m = c.stop_position_m;
-  p.stop_heading_rad = deg2rad(c.stop_heading_deg);
-  p.stop_frames = c.stop_frames;
-  p.residual_stop = c.residual_stop;
+  ControllerParams p{config.controller};
   p.min_confidence = config.matcher.min_confidence;
-  p.fusion_gain = c.fusion_gain;
-  p.gate_m = c.gate_m;
-  p.gate_rad = deg2rad(c.gate_deg);
-  p.gate_frames = c.gate_frames;
-  p.bridge_m = c.bridge_m;
-  p.bridge_s = c.bridge_s;
-  p.bridge_stop_m = c.bridge_stop_m;
-  p.weak_speed_factor = c.weak_speed_factor;
-  p.search_turn_radps = deg2rad(c.search_turn_degps);
-  p.search_range_rad = deg2rad(c.search_range_deg);
-  p.search_turn_after_s = c.search_turn_after_s;
-  p.search_speed_mps = c.search_speed_mps;
-  p.search_steer_confidence = c.search_steer_confidence;
-  p.search_steer_radps = deg2rad(c.search_steer_degps);
-  p.verify_back_m = c.verify_back_m;
-  p.obstacle_stop_m = c.obstacle_stop_m;
-  p.obstacle_wait_s = c.obstacle_wait_s;
-  p.obstacle_turn_radps = deg2rad(c.obstacle_turn_degps);
-  p.no_progress_s = c.no_progress_s;
-  p.search_s = c.search_s;
-  p.progress_m = c.progress_m;
-  p.timeout_s = c.timeout_s;
   return p;
 }
 

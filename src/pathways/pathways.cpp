@@ -108,7 +108,7 @@ class GridPathwayMatcher final : public pipeline::Matcher, public pipeline::Pict
   GridPathwayMatcher(std::string name, DepthInput input, const pipeline::DaemonConfig& c,
                      const match::OccupancyGrid& goal, std::shared_ptr<GoalTracker> tracker,
                      const match::Advice* advice = nullptr, double refine_confidence = 0.0)
-      : name_(std::move(name)), input_(input), gate_m_(c.controller.gate_m), gate_rad_(deg2rad(c.controller.gate_deg)),
+      : name_(std::move(name)), input_(input), gate_m_(c.controller.gate_m), gate_rad_(c.controller.gate_rad),
         obstacle_half_width_m_(c.controller.obstacle_half_width_m),
         camera_(c.camera.intrinsics), mount_(c.camera.mount), params_(grid_params(c.for_pathway(pathway_of(input)))),
         acquire_p_(acquire_params(c, input)), track_p_(grid_match_params(c.for_pathway(pathway_of(input)), true)),

@@ -35,7 +35,7 @@ struct Param {
   std::string_view unit = {};
   std::vector<std::string> allowed = {};  // strings: the accepted values (empty: any)
   std::string_view doc = {};
-  double scale = 1.0;                     // the member holds the file's value times this (degrees in radians)
+  bool degrees = false;                   // the file's degrees, held in radians
   std::optional<double> fallback = {};    // a default computed from keys read before (camera.cx, cy)
   std::string_view fallback_text = {};
   std::string_view range_text = {};       // when the range says less than the check (robot.baud)
@@ -146,7 +146,7 @@ void describe_camera(Visitor& v, DaemonConfig::Camera& c) {
   v({.key = "height_m", .field = &c.mount.height, .range = {0, 3}, .unit = "m", .doc = "height above the floor"});
   v({.key = "forward_m", .field = &c.mount.forward, .range = {-2, 2}, .unit = "m", .doc = "ahead of the axle centre"});
   v({.key = "tilt_deg", .field = &c.mount.tilt, .range = {-90, 90}, .unit = "deg", .doc = "pitched down",
-     .scale = deg2rad(1.0)});
+     .degrees = true});
 }
 
 void describe_pipeline(Visitor& v, DaemonConfig& c) {
@@ -261,17 +261,20 @@ void describe_pathway_sections(Visitor& v, DaemonConfig& c) {
      .doc = "controller's top speed (`robot.max_speed_mps` still clamps)"});
   v({.key = "min_speed_mps", .field = &k.min_speed_mps, .range = {0, 0.5}, .unit = "m/s",
      .doc = "below it no forward motion; at most `max_speed_mps`"});
-  v({.key = "max_turn_rate_degps", .field = &k.max_turn_rate_degps, .range = {0, 500}, .unit = "deg/s", .doc = "top turn rate"});
-  v({.key = "min_turn_rate_degps", .field = &k.min_turn_rate_degps, .range = {0, 30}, .unit = "deg/s", .doc = "below it no turn"});
-  v({.key = "turn_in_place_deg", .field = &k.turn_in_place_deg, .range = {0, 180}, .unit = "deg",
-     .doc = "turn in place beyond this bearing"});
+  v({.key = "max_turn_rate_degps", .field = &k.max_turn_rate_radps, .range = {0, 500}, .unit = "deg/s",
+     .doc = "top turn rate", .degrees = true});
+  v({.key = "min_turn_rate_degps", .field = &k.min_turn_rate_radps, .range = {0, 30}, .unit = "deg/s",
+     .doc = "below it no turn", .degrees = true});
+  v({.key = "turn_in_place_deg", .field = &k.turn_in_place_rad, .range = {0, 180}, .unit = "deg",
+     .doc = "turn in place beyond this bearing", .degrees = true});
   v({.key = "arrive_m", .field = &k.arrive_m, .range = {0, 2}, .unit = "m", .doc = "within it only the heading is corrected"});
   v({.key = "approach_m", .field = &k.approach_m, .range = {0, 10}, .unit = "m",
      .doc = "from more than half of it behind the goal, pure pursuit of the point this far ahead on the goal's axis "
             "(0: the polar law throughout)"});
   v({.key = "stop_position_m", .field = &k.stop_position_m, .range = {0.005, 2}, .unit = "m",
      .doc = "goal reached: estimate within this ..."});
-  v({.key = "stop_heading_deg", .field = &k.stop_heading_deg, .range = {0.1, 90}, .unit = "deg", .doc = "... and this ..."});
+  v({.key = "stop_heading_deg", .field = &k.stop_heading_rad, .range = {0.1, 90}, .unit = "deg",
+     .doc = "... and this ...", .degrees = true});
   v({.key = "stop_frames", .field = &k.stop_frames, .range = {1, 1000}, .unit = "frames", .doc = "... for this many frames"});
   v({.key = "residual_stop", .field = &k.residual_stop, .range = {0, 10},
      .doc = "or the residual at most this times the goal's own (0: unused)"});
@@ -279,7 +282,8 @@ void describe_pathway_sections(Visitor& v, DaemonConfig& c) {
      .doc = "a confident match moves the tracked goal this fraction of the way"});
   v({.key = "gate_m", .field = &k.gate_m, .range = {0.01, 20}, .unit = "m",
      .doc = "a match farther than this from the estimate is a vote ..."});
-  v({.key = "gate_deg", .field = &k.gate_deg, .range = {0.1, 180}, .unit = "deg", .doc = "... as is one turned further than this ..."});
+  v({.key = "gate_deg", .field = &k.gate_rad, .range = {0.1, 180}, .unit = "deg",
+     .doc = "... as is one turned further than this ...", .degrees = true});
   v({.key = "gate_frames", .field = &k.gate_frames, .range = {1, 1000},
      .doc = "... and this many agreeing votes start or replace the estimate"});
   v({.key = "bridge_m", .field = &k.bridge_m, .range = {0, 100}, .unit = "m",
@@ -289,17 +293,18 @@ void describe_pathway_sections(Visitor& v, DaemonConfig& c) {
      .doc = "the stop rule counts frames without a match too while the odometry since the last accepted one is "
             "at most this (0: it waits for a match)"});
   v({.key = "weak_speed_factor", .field = &k.weak_speed_factor, .range = {0, 1}, .doc = "speed factor on a weak match"});
-  v({.key = "search_turn_degps", .field = &k.search_turn_degps, .range = {0, 90}, .unit = "deg/s",
-     .doc = "without an estimate: search turn rate ..."});
-  v({.key = "search_range_deg", .field = &k.search_range_deg, .range = {0, 180}, .unit = "deg", .doc = "... within ± this"});
+  v({.key = "search_turn_degps", .field = &k.search_turn_radps, .range = {0, 90}, .unit = "deg/s",
+     .doc = "without an estimate: search turn rate ...", .degrees = true});
+  v({.key = "search_range_deg", .field = &k.search_range_rad, .range = {0, 180}, .unit = "deg",
+     .doc = "... within ± this", .degrees = true});
   v({.key = "search_turn_after_s", .field = &k.search_turn_after_s, .range = {0, 3600}, .unit = "s",
      .doc = "... once this long has passed without weak matches steering the search (0: from the start)"});
   v({.key = "search_speed_mps", .field = &k.search_speed_mps, .range = {0, 0.5}, .unit = "m/s",
      .doc = "forward speed while searching"});
   v({.key = "search_steer_confidence", .field = &k.search_steer_confidence, .range = {0, 1},
      .doc = "weak matches from this confidence (below `min_confidence`) steer the search (0: off) ..."});
-  v({.key = "search_steer_degps", .field = &k.search_steer_degps, .range = {0, 90}, .unit = "deg/s",
-     .doc = "... at up to this turn rate"});
+  v({.key = "search_steer_degps", .field = &k.search_steer_radps, .range = {0, 90}, .unit = "deg/s",
+     .doc = "... at up to this turn rate", .degrees = true});
   v({.key = "search_s", .field = &k.search_s, .range = {1, 86400}, .unit = "s",
      .doc = "give up after this long without a goal estimate"});
   v({.key = "verify_back_m", .field = &k.verify_back_m, .range = {0, 5}, .unit = "m",
@@ -311,8 +316,8 @@ void describe_pathway_sections(Visitor& v, DaemonConfig& c) {
      .doc = "... within this of the robot's axis"});
   v({.key = "obstacle_wait_s", .field = &k.obstacle_wait_s, .range = {0.1, 3600}, .unit = "s",
      .doc = "blocked this long ends the run"});
-  v({.key = "obstacle_turn_degps", .field = &k.obstacle_turn_degps, .range = {0, 90}, .unit = "deg/s",
-     .doc = "while searching, turn towards the freer side at this rate (0: wait)"});
+  v({.key = "obstacle_turn_degps", .field = &k.obstacle_turn_radps, .range = {0, 90}, .unit = "deg/s",
+     .doc = "while searching, turn towards the freer side at this rate (0: wait)", .degrees = true});
   v({.key = "no_progress_s", .field = &k.no_progress_s, .range = {1, 86400}, .unit = "s",
      .doc = "with an estimate, give up after this long without ..."});
   v({.key = "progress_m", .field = &k.progress_m, .range = {0, 10}, .unit = "m", .doc = "... getting this much closer"});
@@ -369,6 +374,13 @@ std::vector<PathwayDefault> pathway_defaults() {
   };
 }
 
+// A double member's value in the file's units and back. Degrees come back to 9 decimals, so that a
+// default reads "30.0" and not "29.999999999999996" (and reads back to the same radians).
+double file_value(const Param& p, double member) {
+  return p.degrees ? std::round(rad2deg(member) * 1e9) / 1e9 : member;
+}
+double member_value(const Param& p, double file) { return p.degrees ? deg2rad(file) : file; }
+
 // The TOML text of a value.
 std::string number_text(double v) {
   std::string s = fmt::format("{}", v);
@@ -380,7 +392,7 @@ std::string value_text(const Param& p) {
   return std::visit(
       [&](auto* f) -> std::string {
         using T = std::remove_pointer_t<decltype(f)>;
-        if constexpr (std::is_same_v<T, double>) return number_text(*f / p.scale);
+        if constexpr (std::is_same_v<T, double>) return number_text(file_value(p, *f));
         else if constexpr (std::is_same_v<T, int>) return std::to_string(*f);
         else if constexpr (std::is_same_v<T, bool>) return *f ? "true" : "false";
         else if constexpr (std::is_same_v<T, std::string>) return fmt::format("\"{}\"", *f);
@@ -419,7 +431,7 @@ class Reader final : public Visitor {
         [&](auto* f) {
           using T = std::remove_pointer_t<decltype(f)>;
           if constexpr (std::is_same_v<T, double>)
-            *f = t.number(p.key, p.fallback.value_or(*f / p.scale), p.range) * p.scale;
+            *f = member_value(p, t.number(p.key, p.fallback.value_or(file_value(p, *f)), p.range));
           else if constexpr (std::is_same_v<T, int>) *f = static_cast<int>(t.integer(p.key, *f, p.range));
           else if constexpr (std::is_same_v<T, bool>) *f = t.boolean(p.key, *f);
           else if constexpr (std::is_same_v<T, std::string>) *f = t.string(p.key, *f, p.allowed);
@@ -495,12 +507,12 @@ class PathwayValues final : public Visitor {
     auto* d = std::get_if<double*>(&p.field);
     auto* i = std::get_if<int*>(&p.field);
     if (out_ && table_ && table_->has(p.key)) {
-      (*out_)[key] = d ? table_->number(p.key, 0.0, p.range) / p.scale : double(table_->integer(p.key, 0, p.range));
+      (*out_)[key] = d ? table_->number(p.key, 0.0, p.range) : double(table_->integer(p.key, 0, p.range));
     }
     if (in_) {
       const auto it = in_->find(key);
       if (it == in_->end()) return;
-      if (d) **d = it->second * p.scale;
+      if (d) **d = member_value(p, it->second);
       if (i) **i = static_cast<int>(it->second);
     }
   }

@@ -119,6 +119,12 @@ TEST(DaemonConfig, PathwayTablesOverrideTheirSectionForThatPathway) {
   EXPECT_DOUBLE_EQ(depth.matcher.min_confidence, 0.1);
   EXPECT_DOUBLE_EQ(flow.representation.band_min_m, 0.15);
   EXPECT_DOUBLE_EQ(depth.representation.band_min_m, 0.05);
+  // A key in degrees is read in degrees in a pathway's table too and held in radians.
+  const auto deg = parse_config("[controller]\ngate_deg = 12\n[controller.lines]\ngate_deg = 20\n", "t.toml");
+  EXPECT_DOUBLE_EQ(deg.controller.gate_rad, deg2rad(12.0));
+  EXPECT_DOUBLE_EQ(deg.for_pathway("lines").controller.gate_rad, deg2rad(20.0));
+  EXPECT_DOUBLE_EQ(deg.for_pathway("flow-grid").controller.gate_rad, deg2rad(8.0));  // its built-in value
+  EXPECT_EQ(config_values(deg).at("controller.gate_deg@lines"), "20.0");
   // search_s is its own key now (it was no_progress_s for every pathway but flow-grid).
   const auto s = parse_config("[controller]\nno_progress_s = 20\n", "t.toml");
   EXPECT_DOUBLE_EQ(s.controller.search_s, 30.0);

@@ -143,44 +143,68 @@ struct DaemonConfig {
     double line_scene_depth_m = 3.0;
     double line_floor_range_m = 4.0;
   } matcher;
-  // Consumed by nav::GoToPoseController (nav/controller.hpp, whose ControllerParams defaults equal these:
-  // test_controller's DefaultsAreTheConfigurationsDefaults).
+  // nav::GoToPoseController's parameters (nav/controller.hpp says what each does; nav::ControllerParams
+  // is this with matcher.min_confidence). Angles in radians: the file's keys are in degrees.
   struct Controller {
     double k_rho = 0.3, k_alpha = 0.8, k_beta = 0.15;
     double max_speed_mps = 0.3;
     double min_speed_mps = 0.03;
-    double max_turn_rate_degps = 30.0;
-    double min_turn_rate_degps = 2.0;
-    double turn_in_place_deg = 30.0;
+    double max_turn_rate_radps = deg2rad(30.0);
+    double min_turn_rate_radps = deg2rad(2.0);  // smallest useful turn (the robot's RVEL unit is 1 deg/s)
+    double turn_in_place_rad = deg2rad(30.0);
     double arrive_m = 0.04;
-    double approach_m = 0.0;
+    double approach_m = 0.0;  // > 0: the approach line's look-ahead (pure pursuit of the goal's axis), m
     double stop_position_m = 0.06;
-    double stop_heading_deg = 2.5;
+    double stop_heading_rad = deg2rad(2.5);
     int stop_frames = 3;
     double residual_stop = 0.0;
     double fusion_gain = 0.5;
     double gate_m = 0.5;
-    double gate_deg = 15.0;
+    double gate_rad = deg2rad(15.0);
     int gate_frames = 3;
     double bridge_m = 1.0;
     double bridge_s = 3.0;
+    // The stop rule counts frames without a confident match too while the odometry path since the last
+    // accepted match is at most this (0: off). The flow-grid pathway's: a camera turning in place to the
+    // goal's heading measures no depth, so no match comes while it aligns.
     double bridge_stop_m = 0.0;
     double weak_speed_factor = 0.5;
-    double search_turn_degps = 10.0;
-    double search_range_deg = 20.0;
+    double search_turn_radps = deg2rad(10.0);
+    double search_range_rad = deg2rad(20.0);
+    // The search turns (search_turn_radps) only once this long has passed without its weak matches
+    // steering it (0: from the start). The flow-grid pathway's: it creeps straight while the weak
+    // matches point somewhere, and looks around when they do not.
     double search_turn_after_s = 0.0;
-    double search_speed_mps = 0.0;
+    double search_speed_mps = 0.0;  // forward speed while searching (the flow-grid pathway creeps)
+    // While searching, matches from this confidence (below min_confidence; 0: off) steer the search:
+    // the median of the last kWeakMatches of them (odometry frame, at most kWeakMatchS old, at least 3)
+    // is where the robot turns towards, at most search_steer_radps. The flow-grid pathway's: its far
+    // matches are too weak to start an estimate but point the way.
     double search_steer_confidence = 0.0;
-    double search_steer_degps = 5.0;
-    double search_s = 30.0;
+    double search_steer_radps = deg2rad(5.0);
+    double search_s = 30.0;  // give up after this long without a goal estimate
+    // Verification before the stop (0: off): the stop rule holds only once a confident match of a view
+    // measured where it was taken (MatchResult::carried false), within verify_back_m of the goal estimate,
+    // agreed with the estimate within kVerifyAgreeM. Arriving without one the robot backs up verify_back_m
+    // along the goal's axis at kVerifySpeedMps and approaches again, at most kVerifyTries times. The
+    // flow-grid pathway's: its far matches are biased sideways by 0.1 to 0.4 m, its near ones are not,
+    // and a robot standing at the goal measures no depth.
     double verify_back_m = 0.0;
+    // Obstacle stop (grid pathways, MatchResult::clear_ahead_m): no forward motion while the free path
+    // ahead (within obstacle_half_width_m of the robot's axis: the grid matcher measures it), less the
+    // odometry driven since that grid, is below obstacle_stop_m (0: off); blocked for obstacle_wait_s
+    // ends the run. A reading taken more than kObstacleTurnRad ago in heading is void.
     double obstacle_stop_m = 0.5;
     double obstacle_half_width_m = 0.3;
     double obstacle_wait_s = 5.0;
-    double obstacle_turn_degps = 10.0;
+    // While searching (no goal estimate) an obstacle stop also turns the robot in place at this rate
+    // towards the freer side of the grid (MatchResult::freer_side; left when even), so that the search
+    // goes on around it (0: it only waits).
+    double obstacle_turn_radps = deg2rad(10.0);
     double no_progress_s = 30.0;
     double progress_m = 0.05;
     double timeout_s = 300.0;
+    bool operator==(const Controller&) const = default;
   } controller;
   // A pathway's own values of keys of those three sections ("flow-grid" -> "controller.min_confidence"
   // -> 0.16): its built-in ones (config_pathway_defaults()) with the file's [controller.flow-grid],
