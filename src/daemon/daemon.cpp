@@ -20,23 +20,7 @@
 
 namespace mrnav::daemon {
 
-using pipeline::CaptureResult;
-using pipeline::CaptureStatus;
-using pipeline::DaemonConfig;
-using pipeline::Frame;
-using pipeline::FrameStep;
-using pipeline::GpuOutput;
-using pipeline::MotorCommand;
-using pipeline::MotorLoop;
-using pipeline::MotorThread;
-using pipeline::Pathway;
-using pipeline::dump_lines;
-using pipeline::motor_options;
-using pipeline::motors_marker;
-using pipeline::open_source;
-using pipeline::pioneer_options;
-using pipeline::state_dir;
-using pipeline::summary_line;
+using namespace pipeline;
 
 namespace {
 

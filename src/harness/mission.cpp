@@ -34,18 +34,8 @@
 
 namespace mrnav::harness {
 
-using nav::ControllerStatus;
-using nav::GoToPoseController;
-using nav::Outcome;
-using nav::load_goal;
-using nav::save_goal;
-using pathways::FlowDepthOutput;
-using pathways::KinectDepthModel;
-using pathways::NavPathway;
-using pathways::all_gpu_extensions;
-using pathways::check_pathway;
-using pathways::goal_from_frames;
-using pathways::make_pathway;
+using namespace nav;
+using namespace pathways;
 
 namespace fs = std::filesystem;
 

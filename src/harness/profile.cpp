@@ -33,19 +33,8 @@
 
 namespace mrnav::harness {
 
-using pathways::group_lines;
-
-using nav::Goal;
-using nav::load_goal;
-using pathways::FlfExtension;
-using pathways::KinectDepthModel;
-using pathways::LinePixels;
-using pathways::NavPathway;
-using pathways::all_gpu_extensions;
-using pathways::check_pathway;
-using pathways::flf_params;
-using pathways::flow_params;
-using pathways::make_pathway;
+using namespace pathways;
+using namespace nav;
 
 namespace fs = std::filesystem;
 

@@ -18,15 +18,7 @@
 
 namespace mrnav::pathways {
 
-using nav::ControllerParams;
-using nav::GoToPoseController;
-using nav::Goal;
-using nav::GoalGrid;
-using nav::GoalLines;
-using nav::GoalTracker;
-using nav::advice_lines;
-using nav::controller_params;
-using nav::load_goal;
+using namespace nav;
 
 void check_pathway(const std::string& name) {
   if (std::find(kPathways.begin(), kPathways.end(), name) == kPathways.end())
