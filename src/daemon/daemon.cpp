@@ -50,10 +50,7 @@ Daemon::Daemon(DaemonConfig config, const Clock& clock, Pathway pathway)
   if (!pathway.matcher) spdlog::info("no goal: the robot stands still while the pipeline runs");
   notify("STATUS=starting: GPU");
   // Device choice is logged by the Context; pipelines compile here.
-  gpu::ContextOptions gopt;
-  gopt.device_name = config_.gpu.device;
-  if (config_.gpu.validation) gopt.validation = true;
-  gpu_ctx_ = std::make_unique<gpu::Context>(gopt);
+  gpu_ctx_ = std::make_unique<gpu::Context>(gpu_options(config_));
   step_ = std::make_unique<FrameStep>(*gpu_ctx_, config_.pipeline.shape, config_.camera.intrinsics, std::move(pathway),
                                       clock_, &profile_);
 

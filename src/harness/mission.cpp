@@ -161,10 +161,7 @@ MissionRunner::MissionRunner(const sim::Scenario& scenario, const pipeline::Daem
                  "stop the robot between commands",
                  1e3 * std::max(1.0 / options_.fps, options_.latency_s), config_.motor.command_timeout_ms);
   if (!ctx_) {
-    gpu::ContextOptions o;
-    o.device_name = config_.gpu.device;
-    if (config_.gpu.validation) o.validation = true;
-    own_ctx_ = std::make_unique<gpu::Context>(o);
+    own_ctx_ = std::make_unique<gpu::Context>(pipeline::gpu_options(config_));
     ctx_ = own_ctx_.get();
   }
   scene_ = std::make_unique<sim::Scene>(scenario_);

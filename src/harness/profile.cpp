@@ -75,16 +75,6 @@ ImageU8 to_u8(const ImageF& f) {
   return out;
 }
 
-pipeline::Percentiles percentiles(std::vector<double> v) {
-  pipeline::Percentiles p;
-  if (v.empty()) return p;
-  p.p50 = stats::percentile(v, 50);
-  p.p90 = stats::percentile(v, 90);
-  p.p99 = stats::percentile(v, 99);
-  p.max = *std::max_element(v.begin(), v.end());
-  return p;
-}
-
 // --flow: TV-L1 (vision::TvL1Flow, a stream) on level 0 of every frame's pyramid, for a pathway that has
 // no optic-flow stages: its marks are timed as the others ("tvl1 pyramid", its own pyramid, and "flow");
 // the flow is used only for the pictures.
@@ -202,10 +192,7 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
     throw InputError(fmt::format("--size {}x{}: {} pyramid levels at zoom {:g} shrink it below 4x4", opt.width,
                                  opt.height, config.pipeline.shape.levels, config.pipeline.shape.zoom));
 
-  gpu::ContextOptions gopt;
-  gopt.device_name = config.gpu.device;
-  if (config.gpu.validation) gopt.validation = true;
-  ctx = std::make_unique<gpu::Context>(gopt);
+  ctx = std::make_unique<gpu::Context>(pipeline::gpu_options(config));
   if (!opt.timestamps) ctx->set_timing(false);
 
   // The goal: a file, or on sim recorded at the scenario's goal as `mrnav sim run` records it.
@@ -509,7 +496,7 @@ ProfileReport Profiler::run() {
   for (const auto& s : r.samples) per_stage[size_t(s.stage)].push_back(s.ms);
   for (size_t i = 0; i < r.stages.size(); ++i) {
     StageStats& s = r.stages[i];
-    const pipeline::Percentiles p = percentiles(per_stage[i]);
+    const pipeline::Percentiles p = pipeline::percentiles(per_stage[i]);
     if (s.kind == StageKind::Gpu) s.gpu_ms = p, s.has_gpu = true;
     else s.cpu_ms = p, s.has_cpu = true;
     double sum = 0;
@@ -527,7 +514,7 @@ ProfileReport Profiler::run() {
             [](const DispatchStats& a, const DispatchStats& b) { return a.mean_ms > b.mean_ms; });
   std::vector<double> fms;
   for (const auto& f : r.frames) fms.push_back(f.frame_ms);
-  r.frame_ms = percentiles(fms);
+  r.frame_ms = pipeline::percentiles(fms);
   r.frame_mean_ms = stats::mean(fms);
   for (const auto& f : r.frames) {
     r.submissions_per_frame += double(f.submissions) / double(n_frames);
@@ -535,7 +522,7 @@ ProfileReport Profiler::run() {
     r.most_submissions = std::max(r.most_submissions, f.submissions);
     r.most_host_waits = std::max(r.most_host_waits, f.host_waits);
   }
-  r.latency_ms = percentiles(latency);
+  r.latency_ms = pipeline::percentiles(latency);
   r.unaccounted_ms = r.frame_mean_ms - r.sum_of_stages_ms;
   r.fps = r.frame_mean_ms > 0 ? 1000.0 / r.frame_mean_ms : 0.0;
   r.wall_fps = on_wall_s > 0 ? double(n_frames) / on_wall_s : 0.0;

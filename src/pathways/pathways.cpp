@@ -457,10 +457,7 @@ Goal goal_from_frames(const pipeline::DaemonConfig& config, const pipeline::GpuO
 
 Goal record_goal(const pipeline::DaemonConfig& config, const Clock& clock, int frames) {
   if (frames < 2) throw InputError(fmt::format("record goal: {} frames: expected at least 2", frames));
-  gpu::ContextOptions o;
-  o.device_name = config.gpu.device;
-  if (config.gpu.validation) o.validation = true;
-  gpu::Context ctx(o);
+  gpu::Context ctx(pipeline::gpu_options(config));
   const std::unique_ptr<pipeline::FrameSource> source = pipeline::open_source(config.source, clock);
   spdlog::info("record goal: source {}", source->describe());
   pipeline::FrameStep frame_step(ctx, config.pipeline.shape, config.camera.intrinsics,

@@ -463,17 +463,12 @@ class Reader final : public Visitor {
 // Collects the keys (with the member's value) in order.
 class Collector final : public Visitor {
  public:
-  struct Entry {
-    std::string section, title, key;
-    std::string value, unit, range, doc;
-    bool numeric = false;
-  };
-  std::vector<Entry> entries;
+  std::vector<ConfigKey> entries;
   void section(std::string_view path, std::string_view title) override { path_ = path, title_ = title; }
   void operator()(const Param& p) override {
     std::string value = p.fallback_text.empty() ? value_text(p) : std::string(p.fallback_text);
-    entries.push_back({path_, title_, path_ + "." + std::string(p.key), std::move(value), std::string(p.unit),
-                       range_of(p), std::string(p.doc), is_numeric(p)});
+    entries.push_back({path_ + "." + std::string(p.key), std::move(value), std::string(p.unit), range_of(p),
+                       std::string(p.doc), path_, title_});
   }
 
  private:
@@ -625,9 +620,7 @@ std::vector<ConfigKey> config_schema() {
   DaemonConfig c;
   Collector collect;
   describe(collect, c);
-  std::vector<ConfigKey> out;
-  for (auto& e : collect.entries) out.push_back({e.key, e.value, e.unit, e.range, e.doc});
-  return out;
+  return collect.entries;
 }
 
 std::vector<PathwayDefault> config_pathway_defaults() { return pathway_defaults(); }
@@ -724,6 +717,12 @@ robot::ArcosClientOptions pioneer_options(const DaemonConfig& c) {
   if (c.robot.baud_search)
     for (int b : {9600, 38400, 115200, 19200, 57600})
       if (b != c.robot.baud) o.bauds.push_back(b);
+  return o;
+}
+
+gpu::ContextOptions gpu_options(const DaemonConfig& c) {
+  gpu::ContextOptions o{.device_name = c.gpu.device};
+  if (c.gpu.validation) o.validation = true;  // else $MRNAV_VALIDATION decides
   return o;
 }
 

@@ -8,8 +8,7 @@
 
 namespace mrnav::pipeline {
 
-namespace {
-Percentiles percentiles_of(std::vector<double> x) {
+Percentiles percentiles(std::vector<double> x) {
   if (x.empty()) return {};
   Percentiles p;
   p.p50 = stats::percentile(x, 50);
@@ -18,18 +17,17 @@ Percentiles percentiles_of(std::vector<double> x) {
   p.max = *std::max_element(x.begin(), x.end());
   return p;
 }
-}  // namespace
 
 Percentiles StageProfile::Ring::percentiles() const {
   const size_t count = std::min<uint64_t>(n, kWindow);
-  return percentiles_of(std::vector<double>(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(count)));
+  return pipeline::percentiles(std::vector<double>(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(count)));
 }
 
 Percentiles StageProfile::AtomicRing::percentiles() const {
   const size_t count = std::min<uint64_t>(n.load(std::memory_order_acquire), kWindow);
   std::vector<double> x(count);
   for (size_t i = 0; i < count; ++i) x[i] = v[i].load(std::memory_order_relaxed);
-  return percentiles_of(std::move(x));
+  return pipeline::percentiles(std::move(x));
 }
 
 void StageProfile::record(std::string_view stage, double cpu_ms, double gpu_ms) {

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "mrnav/core/geometry.hpp"
+#include "mrnav/gpu/context.hpp"
 #include "mrnav/pipeline/gpu_stage.hpp"
 #include "mrnav/pipeline/motor.hpp"
 #include "mrnav/pipeline/source.hpp"
@@ -248,6 +249,7 @@ struct ConfigKey {
   std::string unit;
   std::string range;
   std::string doc;
+  std::string section, title;  // "controller", "going to the goal: ..."
 };
 std::vector<ConfigKey> config_schema();
 // The pathways' built-in values of [controller], [matcher] and [representation] keys that differ from
@@ -263,6 +265,7 @@ std::string config_reference();
 
 robot::ArcosClientOptions pioneer_options(const DaemonConfig& config);
 MotorOptions motor_options(const DaemonConfig& config);
+gpu::ContextOptions gpu_options(const DaemonConfig& config);
 // robot.state_dir, else $STATE_DIRECTORY (its first entry), else empty.
 std::filesystem::path state_dir(const DaemonConfig& config);
 // The marker a run that enabled the motors leaves until it ends cleanly.

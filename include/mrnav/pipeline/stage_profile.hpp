@@ -65,6 +65,8 @@ class StageTimes {
 struct Percentiles {
   double p50 = 0, p90 = 0, p99 = 0, max = 0;
 };
+// Of the samples (all zero for none).
+Percentiles percentiles(std::vector<double> samples);
 
 struct StageSummary {
   std::string name;  // "capture", "gpu", "gpu.convert", "gpu.pyramid", "matcher", "controller", "motor", ...
