@@ -168,15 +168,7 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
   // Every frame a keyframe (the flow-grid pathway's flow, egomotion and depth on every frame): the
   // profile measures what one such frame costs, the pipeline's worst case, on every frame it times.
   config.ego.keyframe_m = config.ego.keyframe_deg = config.ego.keyframe_s = 0.0;
-  pathway = opt.pathway;
-  if (pathway.empty()) {
-    try {
-      check_pathway("flow-grid");
-      pathway = "flow-grid";
-    } catch (const InputError&) {
-      pathway = "depth-grid";  // the optic-flow stages are not in this build
-    }
-  }
+  pathway = opt.pathway.empty() ? "flow-grid" : opt.pathway;
   check_pathway(pathway);
   if (spec.kind == "sim") {
     scenario = sim::load_scenario(spec.arg);
@@ -212,18 +204,14 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
   }
 
   flf = flf_params(config);
-  std::vector<std::unique_ptr<pipeline::GpuExtension>> extensions;
-  std::unique_ptr<pipeline::Matcher> matcher;
-  std::unique_ptr<pipeline::Controller> controller;
+  pipeline::Pathway parts;
   if (goal) {
-    NavPathway p = make_pathway(pathway, config, *goal);
-    extensions = std::move(p.parts.gpu);
-    matcher = std::move(p.parts.matcher);
-    controller = std::move(p.parts.controller);
+    parts = make_pathway(pathway, config, *goal).parts;
   } else {
     for (auto& e : all_gpu_extensions(config))
-      if (std::string_view(e->name()) != "flf") extensions.push_back(std::move(e));
+      if (std::string_view(e->name()) != "flf") parts.gpu.push_back(std::move(e));
   }
+  auto& extensions = parts.gpu;
   // The line pixels on every pathway; the line pathway's matcher groups its own lines.
   const bool has_flf = std::any_of(extensions.begin(), extensions.end(),
                                    [](const auto& e) { return std::string_view(e->name()) == "flf"; });
@@ -234,9 +222,8 @@ Profiler::Impl::Impl(const ProfileOptions& o) : opt(o) {
     extensions.push_back(std::move(e));
   }
   own_lines = !(goal && pathway == "lines");
-  step = std::make_unique<pipeline::FrameStep>(
-      *ctx, config.pipeline.shape, config.camera.intrinsics,
-      pipeline::Pathway{std::move(matcher), std::move(controller), std::move(extensions)}, clock);
+  step = std::make_unique<pipeline::FrameStep>(*ctx, config.pipeline.shape, config.camera.intrinsics, std::move(parts),
+                                               clock);
   // The profile measures slow devices too (a CPU device may take seconds a frame): only a
   // GPU that stops altogether is an error here.
   step->gpu().set_stall_limit_ns(kStallLimitNs);

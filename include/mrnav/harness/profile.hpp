@@ -58,7 +58,7 @@ struct ProfileOptions {
   bool overhead = true;     // false: profiling-on blocks only
   int width = 320, height = 240;  // working size
   std::string preset = "video";   // TV-L1 preset (config [flow])
-  std::string pathway;      // empty: flow-grid where it is built, else depth-grid
+  std::string pathway;      // empty: flow-grid
   std::filesystem::path config_file;  // mrnavd configuration; empty: the built-in defaults
   std::filesystem::path goal_file;    // empty: on sim, recorded at the scenario's goal; else none
   bool timestamps = true;   // false: no GPU timestamps (GPU work is then one untimed stage)
