@@ -20,18 +20,26 @@ Groups CommandList::cover(const Kernel& kernel, uint32_t width, uint32_t height,
 
 void CommandList::dispatch(const Kernel& kernel, std::initializer_list<BufferRef> buffers, Groups groups,
                            const void* push, uint32_t push_bytes) {
+  ++dispatches_;
+  if (plan_) {
+    plan_->note(kernel);
+    return;
+  }
   bind(kernel, buffers, push, push_bytes);
   cmd_.dispatch(groups.x, groups.y, groups.z, *ctx_->device().getDispatcher());
-  ++dispatches_;
   trace(kernel.name());
 }
 
 void CommandList::dispatch_indirect(const Kernel& kernel, std::initializer_list<BufferRef> buffers, const Buffer& args,
                                     vk::DeviceSize offset, const void* push, uint32_t push_bytes) {
   assert(offset % 4 == 0 && offset + 12 <= args.bytes() && "indirect arguments: three aligned uint32 in the buffer");
+  ++dispatches_;
+  if (plan_) {
+    plan_->note(kernel);
+    return;
+  }
   bind(kernel, buffers, push, push_bytes);
   cmd_.dispatchIndirect(args.handle(), offset, *ctx_->device().getDispatcher());
-  ++dispatches_;
   trace(kernel.name());
 }
 
@@ -39,6 +47,8 @@ void CommandList::bind(const Kernel& kernel, std::initializer_list<BufferRef> bu
                        uint32_t push_bytes) {
   assert(buffers.size() == kernel.buffers() && "buffer count must match the kernel's layout");
   assert(push_bytes == kernel.push_bytes() && "push-constant size must match the kernel's layout");
+  if (!kernel.built())
+    throw Error(fmt::format("kernel {}: dispatched but never built (its owner's KernelPlan left it out)", kernel.name()));
   constexpr size_t kMaxBuffers = 16;
   std::array<vk::DescriptorBufferInfo, kMaxBuffers> infos{};
   std::array<vk::BufferView, kMaxBuffers> views{};
@@ -89,6 +99,7 @@ void CommandList::bind(const Kernel& kernel, std::initializer_list<BufferRef> bu
 }
 
 void CommandList::barrier(Hazard hazard) {
+  if (plan_) return;
   using S = vk::PipelineStageFlagBits;
   using A = vk::AccessFlagBits;
   vk::PipelineStageFlags src{}, dst{};
@@ -123,17 +134,20 @@ void CommandList::barrier(Hazard hazard) {
 
 void CommandList::copy(const Buffer& src, const Buffer& dst, vk::DeviceSize bytes, vk::DeviceSize src_offset,
                        vk::DeviceSize dst_offset) {
+  if (plan_) return;
   vk::BufferCopy region{.srcOffset = src_offset, .dstOffset = dst_offset, .size = bytes};
   cmd_.copyBuffer(src.handle(), dst.handle(), 1, &region, *ctx_->device().getDispatcher());
   trace("copy");
 }
 
 void CommandList::fill(const Buffer& dst, uint32_t word) {
+  if (plan_) return;
   cmd_.fillBuffer(dst.handle(), 0, VK_WHOLE_SIZE, word, *ctx_->device().getDispatcher());
   trace("fill");
 }
 
 void CommandList::to_general(const Image2D& image) {
+  if (plan_) return;
   vk::ImageMemoryBarrier b{.srcAccessMask = {},
                            .dstAccessMask = vk::AccessFlagBits::eShaderRead | vk::AccessFlagBits::eShaderWrite |
                                             vk::AccessFlagBits::eTransferRead | vk::AccessFlagBits::eTransferWrite,
@@ -149,6 +163,7 @@ void CommandList::to_general(const Image2D& image) {
 }
 
 void CommandList::copy(const Buffer& src, const Image2D& dst) {
+  if (plan_) return;
   vk::BufferImageCopy region{.bufferOffset = 0, .bufferRowLength = 0, .bufferImageHeight = 0,
                              .imageSubresource = {vk::ImageAspectFlagBits::eColor, 0, 0, 1},
                              .imageOffset = {0, 0, 0}, .imageExtent = {dst.width(), dst.height(), 1}};
@@ -158,6 +173,7 @@ void CommandList::copy(const Buffer& src, const Image2D& dst) {
 }
 
 void CommandList::copy(const Image2D& src, const Buffer& dst) {
+  if (plan_) return;
   vk::BufferImageCopy region{.bufferOffset = 0, .bufferRowLength = 0, .bufferImageHeight = 0,
                              .imageSubresource = {vk::ImageAspectFlagBits::eColor, 0, 0, 1},
                              .imageOffset = {0, 0, 0}, .imageExtent = {src.width(), src.height(), 1}};

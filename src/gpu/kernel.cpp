@@ -1,13 +1,16 @@
 #include "mrnav/gpu/kernel.hpp"
 
+#include <algorithm>
 #include <atomic>
 #include <exception>
 #include <mutex>
 #include <thread>
 
 #include <fmt/core.h>
+#include <spdlog/spdlog.h>
 
 #include "mrnav/core/error.hpp"
+#include "mrnav/core/time.hpp"
 
 namespace mrnav::gpu {
 
@@ -79,36 +82,51 @@ std::vector<vk::Format> shader_bindings(const ShaderCode& code) {
   return out;
 }
 
-Kernel::Kernel(const Context& ctx, const KernelDesc& desc)
-    : buffers_(desc.buffers), push_bytes_(desc.push_bytes), local_size_(desc.local_size) {
+Kernel Kernel::declare(const Context& ctx, const KernelDesc& desc) {
+  Kernel k;
+  k.desc_ = desc;
+  k.buffers_ = desc.buffers, k.push_bytes_ = desc.push_bytes, k.local_size_ = desc.local_size;
   const ShaderCode& code = shader_code(desc.shader);
-  name_ = code.name;
+  k.name_ = code.name;
+  const char* name = k.name_;
   const auto& lim = ctx.limits();
   const uint64_t invocations = uint64_t{desc.local_size[0]} * desc.local_size[1] * desc.local_size[2];
   if (invocations == 0 || invocations > lim.maxComputeWorkGroupInvocations ||
       desc.local_size[0] > lim.maxComputeWorkGroupSize[0] || desc.local_size[1] > lim.maxComputeWorkGroupSize[1] ||
       desc.local_size[2] > lim.maxComputeWorkGroupSize[2])
-    throw Error(fmt::format("kernel {}: workgroup {}x{}x{} exceeds the device's limits", name_, desc.local_size[0],
+    throw Error(fmt::format("kernel {}: workgroup {}x{}x{} exceeds the device's limits", name, desc.local_size[0],
                             desc.local_size[1], desc.local_size[2]));
   if (desc.push_bytes > lim.maxPushConstantsSize)
-    throw Error(fmt::format("kernel {}: {} push-constant bytes exceed the device's {}", name_, desc.push_bytes,
+    throw Error(fmt::format("kernel {}: {} push-constant bytes exceed the device's {}", name, desc.push_bytes,
                             lim.maxPushConstantsSize));
 
-  texel_ = shader_bindings(code);
-  if (texel_.size() > desc.buffers)
-    throw Error(fmt::format("kernel {}: the shader declares binding {}, the kernel {} bindings", name_,
-                            texel_.size() - 1, desc.buffers));
+  k.texel_ = shader_bindings(code);
+  if (k.texel_.size() > desc.buffers)
+    throw Error(fmt::format("kernel {}: the shader declares binding {}, the kernel {} bindings", name,
+                            k.texel_.size() - 1, desc.buffers));
+  for (uint32_t i = 0; i < desc.buffers; ++i) {
+    const vk::Format f = k.texel_format(i);
+    if (f == vk::Format::eUndefined) continue;
+    if (f == vk::Format::eR32G32Sfloat && !ctx.has_extended_storage_formats())
+      throw Error(fmt::format("kernel {}: {} lacks shaderStorageImageExtendedFormats (rg32f texel buffers)", name,
+                              ctx.device_name()));
+    if (!ctx.has_storage_texel_format(f))
+      throw Error(fmt::format("kernel {}: {} has no storage texel buffers of {}", name, ctx.device_name(),
+                              vk::to_string(f)));
+  }
+  return k;
+}
+
+Kernel::Kernel(const Context& ctx, const KernelDesc& desc) : Kernel(declare(ctx, desc)) { build(ctx); }
+
+void Kernel::build(const Context& ctx) {
+  if (built()) return;
+  if (!declared()) throw Error("Kernel::build: the kernel was never declared");
+  const KernelDesc& desc = desc_;
+  const ShaderCode& code = shader_code(desc.shader);
   std::vector<vk::DescriptorSetLayoutBinding> bindings;
   for (uint32_t i = 0; i < desc.buffers; ++i) {
     const vk::Format f = texel_format(i);
-    if (f != vk::Format::eUndefined) {
-      if (f == vk::Format::eR32G32Sfloat && !ctx.has_extended_storage_formats())
-        throw Error(fmt::format("kernel {}: {} lacks shaderStorageImageExtendedFormats (rg32f texel buffers)", name_,
-                                ctx.device_name()));
-      if (!ctx.has_storage_texel_format(f))
-        throw Error(fmt::format("kernel {}: {} has no storage texel buffers of {}", name_, ctx.device_name(),
-                                vk::to_string(f)));
-    }
     bindings.push_back({.binding = i,
                         .descriptorType = f == vk::Format::eUndefined ? vk::DescriptorType::eStorageBuffer
                                                                       : vk::DescriptorType::eStorageTexelBuffer,
@@ -143,16 +161,32 @@ Kernel::Kernel(const Context& ctx, const KernelDesc& desc)
   pipeline_ = vk::raii::Pipeline(ctx.device(), ctx.pipeline_cache(), info);
 }
 
-void build_kernels(const Context& ctx, std::span<KernelJob> jobs, unsigned threads) {
+bool KernelPlan::has(const Kernel& k) const { return std::find(kernels.begin(), kernels.end(), &k) != kernels.end(); }
+
+void KernelPlan::note(const Kernel& k) {
+  ++dispatches;
+  if (!has(k)) kernels.push_back(&k);
+}
+
+size_t built_count(std::span<Kernel* const> kernels) {
+  return size_t(std::count_if(kernels.begin(), kernels.end(), [](const Kernel* k) { return k->built(); }));
+}
+
+size_t build_kernels(const Context& ctx, std::span<Kernel* const> kernels, const KernelPlan* plan, unsigned threads) {
+  const int64_t t0 = monotonic_ns();
+  std::vector<Kernel*> todo;
+  for (Kernel* k : kernels)
+    if (k->declared() && !k->built() && (!plan || plan->has(*k))) todo.push_back(k);
+  if (todo.empty()) return 0;
   if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
-  threads = std::min<unsigned>(threads, unsigned(jobs.size()));
+  threads = std::min<unsigned>(threads, unsigned(todo.size()));
   std::atomic<size_t> next{0};
   std::exception_ptr first_error;
   std::mutex error_mutex;
   auto work = [&] {
-    for (size_t i; (i = next.fetch_add(1)) < jobs.size();) {
+    for (size_t i; (i = next.fetch_add(1)) < todo.size();) {
       try {
-        *jobs[i].target = Kernel(ctx, jobs[i].desc);
+        todo[i]->build(ctx);
       } catch (...) {
         std::lock_guard lock(error_mutex);
         if (!first_error) first_error = std::current_exception();
@@ -165,6 +199,9 @@ void build_kernels(const Context& ctx, std::span<KernelJob> jobs, unsigned threa
     work();
   }
   if (first_error) std::rethrow_exception(first_error);
+  spdlog::debug("{} of {} pipelines built in {:.1f} ms on {} threads", todo.size(), kernels.size(),
+                ns_to_ms(monotonic_ns() - t0), threads);
+  return todo.size();
 }
 
 }  // namespace mrnav::gpu

@@ -17,23 +17,37 @@ GaussianTaps::GaussianTaps(gpu::Context& ctx, double sigma, int radius)
   gpu::upload(ctx, buffer_, std::span<const float>(f));
 }
 
-ImageOps::ImageOps(gpu::Context& ctx) {
+ImageOps::ImageOps(gpu::Context& ctx, gpu::Build build) {
   for (int f = 0; f < 4; ++f)
     for (int quad = 0; quad < 2; ++quad)
-      convert_[quad][f] =
-          gpu::Kernel(ctx, KernelDesc{.shader = quad ? ShaderId::convert_u8_quad : ShaderId::convert_u8, .buffers = 2,
-                                      .push_bytes = sizeof(ConvertPush), .spec = {int32_t{f}}});
+      convert_[quad][f] = gpu::Kernel::declare(
+          ctx, KernelDesc{.shader = quad ? ShaderId::convert_u8_quad : ShaderId::convert_u8, .buffers = 2,
+                          .push_bytes = sizeof(ConvertPush), .spec = {int32_t{f}}});
   for (int a = 0; a < 2; ++a)
     for (int d = 0; d < 2; ++d)
-      blur_[a][d] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::blur_1d, .buffers = 4, .push_bytes = sizeof(BlurPush),
-                                                .spec = {int32_t{a}, false, d == 1}});
+      blur_[a][d] = gpu::Kernel::declare(ctx, KernelDesc{.shader = ShaderId::blur_1d, .buffers = 4,
+                                                         .push_bytes = sizeof(BlurPush), .spec = {int32_t{a}, false, d == 1}});
   for (int c = 0; c < 2; ++c) {
-    resample_[c] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::resample, .buffers = 2,
-                                               .push_bytes = sizeof(ResamplePush), .spec = {c == 1}});
-    warp_[c] = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::warp, .buffers = 4,
-                                           .push_bytes = sizeof(SizePush), .spec = {c == 1}});
+    resample_[c] = gpu::Kernel::declare(ctx, KernelDesc{.shader = ShaderId::resample, .buffers = 2,
+                                                        .push_bytes = sizeof(ResamplePush), .spec = {c == 1}});
+    warp_[c] = gpu::Kernel::declare(ctx, KernelDesc{.shader = ShaderId::warp, .buffers = 4,
+                                                    .push_bytes = sizeof(SizePush), .spec = {c == 1}});
   }
-  gradient_ = gpu::Kernel(ctx, KernelDesc{.shader = ShaderId::gradient, .buffers = 3, .push_bytes = sizeof(SizePush)});
+  gradient_ =
+      gpu::Kernel::declare(ctx, KernelDesc{.shader = ShaderId::gradient, .buffers = 3, .push_bytes = sizeof(SizePush)});
+  if (build == gpu::Build::Now) gpu::build_kernels(ctx, kernels());
+}
+
+std::vector<gpu::Kernel*> ImageOps::kernels() {
+  std::vector<gpu::Kernel*> out;
+  for (auto& row : convert_)
+    for (auto& k : row) out.push_back(&k);
+  for (auto& row : blur_)
+    for (auto& k : row) out.push_back(&k);
+  for (auto& k : resample_) out.push_back(&k);
+  for (auto& k : warp_) out.push_back(&k);
+  out.push_back(&gradient_);
+  return out;
 }
 
 void ImageOps::to_float(gpu::CommandList& cmd, PixelFormat format, const gpu::Buffer& src, int row_bytes,

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cstring>
+#include <iterator>
 
 #include <fmt/core.h>
 
@@ -43,7 +44,7 @@ Buffer floats(gpu::Context& ctx, LevelSize s, int channels = 1) {
 
 }  // namespace
 
-TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_radius)
+TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_radius, gpu::Build build)
     : median_radius_(median_radius) {
   // The stopping rule's per-subgroup sums (tvl1_primal.comp) need subgroup arithmetic in compute shaders
   // (every desktop GPU and lavapipe have it) and subgroups of at least 4 invocations.
@@ -55,12 +56,12 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
     throw Error(fmt::format("TV-L1: {} lacks subgroup arithmetic in compute shaders (subgroup size {})",
                             ctx.device_name(), sub.subgroupSize));
   const bool bicubic = interp == Interp::Bicubic;
-  // Every kernel of the chosen interpolation and median, built side by side (gpu::build_kernels).
-  std::vector<gpu::KernelJob> jobs;
+  // Every kernel of the chosen interpolation and median, declared; built side by side (gpu::build_kernels)
+  // now or, deferred, those the owner's plan dispatches.
   auto add = [&](gpu::Kernel& target, ShaderId id, uint32_t buffers, uint32_t push, std::array<uint32_t, 3> local,
                  std::vector<gpu::SpecValue> spec = {}) {
-    jobs.push_back({&target, KernelDesc{.shader = id, .buffers = buffers, .push_bytes = push, .local_size = local,
-                                        .spec = std::move(spec)}});
+    target = gpu::Kernel::declare(ctx, KernelDesc{.shader = id, .buffers = buffers, .push_bytes = push,
+                                                  .local_size = local, .spec = std::move(spec)});
   };
   for (int check = 0; check < 2; ++check)
     add(primal_[check], ShaderId::tvl1_primal, 4, sizeof(Tvl1PrimalPush), kLocal2d, {check == 1});
@@ -96,7 +97,46 @@ TvL1Ops::TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_
   for (int axis = 0; axis < 2; ++axis)
     for (int affine = 0; affine < 2; ++affine)
       add(blur_[axis][affine], ShaderId::blur_1d, 4, sizeof(BlurPush), kLocal2d, {int32_t{axis}, affine == 1, false});
-  gpu::build_kernels(ctx, jobs);
+  if (build == gpu::Build::Now) gpu::build_kernels(ctx, kernels());
+}
+
+template <class Self, class F>
+void TvL1Ops::each_kernel(Self& self, F&& f) {
+  auto add = [&](auto& k) {
+    if (k.declared()) f(k);  // the median's only with a median radius
+  };
+  for (size_t q = 0; q < kQuadShapes; ++q) {
+    for (auto& k : self.primal_quad_[q]) add(k);
+    add(self.dual_quad_[q]), add(self.dual_primal_quad_[q]), add(self.gradient_quad_[q]);
+  }
+  for (auto& k : self.primal_) add(k);
+  for (auto* k : {&self.dual_, &self.dual_primal_, &self.warp_, &self.warp_primal_, &self.gradient_, &self.gate_,
+                  &self.median_, &self.median_quad_, &self.dual_median_, &self.dual_median_quad_, &self.upsample_u_,
+                  &self.unpack_, &self.unpack_quad_, &self.solve_small_})
+    add(*k);
+  for (auto& k : self.minmax_) add(k);
+  for (auto& k : self.upsample_state_) add(k);
+  for (auto& row : self.blur_)
+    for (auto& k : row) add(k);
+  for (auto& k : self.texture_) add(k);
+}
+
+std::vector<gpu::Kernel*> TvL1Ops::kernels() {
+  std::vector<gpu::Kernel*> out;
+  each_kernel(*this, [&](gpu::Kernel& k) { out.push_back(&k); });
+  return out;
+}
+
+size_t TvL1Ops::built(ShaderId shader) const {
+  size_t n = 0;
+  each_kernel(*this, [&](const gpu::Kernel& k) { n += k.built() && k.shader() == shader; });
+  return n;
+}
+
+size_t TvL1Ops::built() const {
+  size_t n = 0;
+  each_kernel(*this, [&](const gpu::Kernel& k) { n += k.built(); });
+  return n;
 }
 
 std::array<uint32_t, 3> TvL1Ops::local_size() { return kLocal2d; }
@@ -270,9 +310,10 @@ void TvL1Ops::unpack(CommandList& cmd, const Buffer& src, const Buffer& u, const
 
 // ---------------------------------------------------------------------------------------------------
 
-TvL1Flow::TvL1Flow(gpu::Context& ctx, const ImageOps& ops, int width, int height, const TvL1Params& params)
+TvL1Flow::TvL1Flow(gpu::Context& ctx, const ImageOps& ops, int width, int height, const TvL1Params& params,
+                   gpu::Build build)
     : ctx_(ctx), ops_(ops), params_((params.validate(), params)),
-      tvl1_(ctx, params.interp, params.border_mask, params.median_radius),
+      tvl1_(ctx, params.interp, params.border_mask, params.median_radius, gpu::Build::Deferred),
       zoom_taps_(ctx, ref::zoom_sigma(params.zoom)), identity_taps_(ctx, 1.0, 0) {
   if (width <= 0 || height <= 0) throw InputError(fmt::format("TV-L1: empty image size {}x{}", width, height));
   sizes_ = pyramid_sizes(width, height, params_);
@@ -314,6 +355,21 @@ TvL1Flow::TvL1Flow(gpu::Context& ctx, const ImageOps& ops, int width, int height
       texture_[k] = floats(ctx, sizes_[0]);
       texture_q_[k] = floats(ctx, sizes_[0], 2);
     }
+  if (build == gpu::Build::Now) {
+    // A pair and a stream of three frames (the first, the cold and the warm-started flow), recorded dry:
+    // what they dispatch is what these parameters and this size use.
+    gpu::KernelPlan plan;
+    gpu::CommandList dry(plan);
+    record_pair(dry, tmp_a_, tmp_b_);
+    for (int f = 0; f < 3; ++f) record_frame(dry, tmp_a_);
+    reset_stream();
+    current_ = 1;
+    const std::vector<gpu::Kernel*> own = tvl1_.kernels();
+    for (const gpu::Kernel* k : plan.kernels)
+      if (!k->built() && std::ranges::find(own, k) == own.end())
+        throw Error(fmt::format("TV-L1: ImageOps kernel {} is not built (its owner deferred it)", k->name()));
+    gpu::build_kernels(ctx, own, &plan);
+  }
 }
 
 TvL1Flow::~TvL1Flow() = default;
@@ -631,8 +687,8 @@ std::vector<int> TvL1Flow::iterations() const {
 // ---------------------------------------------------------------------------------------------------
 
 TvL1Pair::TvL1Pair(gpu::Context& ctx, int width, int height, const TvL1Params& params)
-    : ctx_(ctx), ops_(std::make_unique<ImageOps>(ctx)),
-      flow_(std::make_unique<TvL1Flow>(ctx, *ops_, width, height, params)) {
+    : ctx_(ctx), ops_(std::make_unique<ImageOps>(ctx, gpu::Build::Deferred)),
+      flow_(std::make_unique<TvL1Flow>(ctx, *ops_, width, height, params, gpu::Build::Deferred)) {
   ring_ = std::make_unique<gpu::FrameRing>(ctx, 1, 8, 2 * flow_->max_dispatches() + 16);
   const vk::DeviceSize byte_words = (vk::DeviceSize(width) * vk::DeviceSize(height) + 3) / 4 * 4;
   const vk::DeviceSize fbytes = float_bytes(width, height);
@@ -644,9 +700,20 @@ TvL1Pair::TvL1Pair(gpu::Context& ctx, int width, int height, const TvL1Params& p
     stage_in_ = Buffer(ctx, 2 * fbytes, gpu::MemoryUse::Upload);
     stage_out_ = Buffer(ctx, 2 * fbytes, gpu::MemoryUse::Readback);
   }
+  // The pipelines of what run() records (both inputs' conversions, a float pair has none, and the
+  // pair's flow), recorded dry, in one batch.
+  gpu::KernelPlan plan;
+  gpu::CommandList dry(plan);
+  ops_->to_float(dry, PixelFormat::Grey, bytes0_, width, in0_, width, height);
+  flow_->record_pair(dry, in0_, in1_);
+  std::vector<gpu::Kernel*> kernels = ops_->kernels();
+  std::ranges::copy(flow_->kernels(), std::back_inserter(kernels));
+  gpu::build_kernels(ctx, kernels, &plan);
 }
 
 TvL1Pair::~TvL1Pair() = default;
+
+size_t TvL1Pair::pipelines() const { return gpu::built_count(ops_->kernels()) + flow_->ops().built(); }
 
 namespace {
 template <class Img>

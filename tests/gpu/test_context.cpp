@@ -232,26 +232,27 @@ TEST_F(Core, KernelRejectsAnOversizedWorkgroup) {
                Error);
 }
 
-// Kernels built side by side: every job's kernel lands in its target, and one that cannot be built is
-// the error after the others finished.
-TEST_F(Core, BuildKernelsFillsEveryTargetAndRethrowsTheFirstError) {
+// Kernels built side by side: every declared kernel is built once, in place; a kernel that cannot be
+// declared (oversized workgroup) is the error before any pipeline is made.
+TEST_F(Core, BuildKernelsBuildsEveryDeclaredKernel) {
   const uint32_t push = std::min<uint32_t>(128, ctx().limits().maxPushConstantsSize);
-  std::vector<gpu::Kernel> kernels(gpu::kShaderCount);
-  std::vector<gpu::KernelJob> jobs;
+  std::vector<gpu::Kernel> kernels;
   for (uint32_t i = 0; i < gpu::kShaderCount; ++i)
-    jobs.push_back({&kernels[i], gpu::KernelDesc{.shader = static_cast<gpu::ShaderId>(i), .buffers = 16, .push_bytes = push}});
-  gpu::build_kernels(ctx(), jobs, 2);
+    kernels.push_back(gpu::Kernel::declare(
+        ctx(), gpu::KernelDesc{.shader = static_cast<gpu::ShaderId>(i), .buffers = 16, .push_bytes = push}));
+  std::vector<gpu::Kernel*> all;
+  for (auto& k : kernels) all.push_back(&k);
+  EXPECT_EQ(gpu::built_count(all), 0u);
+  EXPECT_EQ(gpu::build_kernels(ctx(), all, nullptr, 2), size_t(gpu::kShaderCount));
   for (uint32_t i = 0; i < gpu::kShaderCount; ++i) {
     EXPECT_NE(kernels[i].pipeline(), vk::Pipeline{}) << gpu::shader_code(static_cast<gpu::ShaderId>(i)).name;
     EXPECT_STREQ(kernels[i].name(), gpu::shader_code(static_cast<gpu::ShaderId>(i)).name);
+    EXPECT_EQ(kernels[i].shader(), static_cast<gpu::ShaderId>(i));
   }
-  gpu::Kernel good, bad;
-  std::vector<gpu::KernelJob> mixed{
-      {&bad, gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8, .local_size = {4096, 4096, 1}}},
-      {&good, gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3, .push_bytes = 8}}};
-  EXPECT_THROW(gpu::build_kernels(ctx(), mixed, 2), Error);
-  EXPECT_NE(good.pipeline(), vk::Pipeline{});
-  EXPECT_EQ(bad.pipeline(), vk::Pipeline{});
+  EXPECT_EQ(gpu::build_kernels(ctx(), all, nullptr, 2), 0u);  // nothing left to build
+  EXPECT_THROW(gpu::Kernel::declare(ctx(), gpu::KernelDesc{.shader = gpu::ShaderId::gradient, .buffers = 3,
+                                                           .push_bytes = 8, .local_size = {4096, 4096, 1}}),
+               Error);
 }
 
 TEST_F(Core, FrameRingReusesSlotsAndReportsStageTimes) {

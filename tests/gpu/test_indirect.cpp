@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/gpu/buffer.hpp"
 #include "mrnav/gpu/commands.hpp"
 #include "mrnav/gpu/kernel.hpp"
@@ -120,3 +121,48 @@ TEST_F(Indirect, CountsZeroedOnTheGpuSkipTheWork) {
 }
 
 }  // namespace
+
+// A dry CommandList (KernelPlan) notes what a recording dispatches and records nothing; build_kernels
+// with the plan builds those kernels only, and a real recording of a declared kernel that was never
+// built throws instead of binding a null pipeline.
+TEST_F(Indirect, PlanBuildsOnlyTheDispatchedKernels) {
+  auto declare = [&](gpu::ShaderId id, uint32_t push) {
+    return gpu::Kernel::declare(ctx(), gpu::KernelDesc{.shader = id, .buffers = 3, .push_bytes = push,
+                                                       .local_size = {kLocal, 1, 1}});
+  };
+  gpu::Kernel unpack = declare(gpu::ShaderId::tvl1_unpack, sizeof(CountPush));
+  gpu::Kernel gate = declare(gpu::ShaderId::tvl1_gate, sizeof(GatePush));
+  EXPECT_TRUE(unpack.declared());
+  EXPECT_FALSE(unpack.built());
+  EXPECT_EQ(unpack.local_size()[0], kLocal);  // what recording needs is there before the pipeline
+
+  ctx().submit_and_wait([&](gpu::CommandList& cmd) { clear_outputs(cmd); });
+  gpu::KernelPlan plan;
+  gpu::CommandList dry(plan);
+  EXPECT_TRUE(dry.dry());
+  dry.fill(u_, 0);
+  dry.dispatch(unpack, {src_, u_, v_}, gpu::CommandList::cover(unpack, kCount), CountPush{kCount});
+  dry.dispatch_indirect(unpack, {src_, u_, v_}, args_, 0, CountPush{kCount});
+  EXPECT_EQ(plan.dispatches, 2u);
+  EXPECT_EQ(dry.dispatches(), 2u);
+  ASSERT_EQ(plan.kernels.size(), 1u);
+  EXPECT_TRUE(plan.has(unpack));
+  EXPECT_FALSE(plan.has(gate));
+  EXPECT_EQ(written(), 0);  // nothing ran: u still holds the -1 of the fill before, not 0 or 2i + 1
+
+  std::vector<gpu::Kernel*> both{&unpack, &gate};
+  EXPECT_EQ(gpu::build_kernels(ctx(), both, &plan), 1u);
+  EXPECT_TRUE(unpack.built());
+  EXPECT_FALSE(gate.built());
+  EXPECT_EQ(gpu::built_count(both), 1u);
+  EXPECT_EQ(gpu::build_kernels(ctx(), both, &plan), 0u);  // already built
+
+  ctx().submit_and_wait([&](gpu::CommandList& cmd) {
+    clear_outputs(cmd);
+    cmd.dispatch(unpack, {src_, u_, v_}, gpu::CommandList::cover(unpack, kCount), CountPush{kCount});
+  });
+  EXPECT_EQ(written(), kCount);
+  EXPECT_THROW(ctx().submit_and_wait([&](gpu::CommandList& cmd) {
+    cmd.dispatch(gate, {partials_, args_, counters_}, {1, 1, 1}, GatePush{});
+  }), Error);
+}

@@ -204,6 +204,46 @@ TEST_F(Tvl1Flow, FixedScheduleOnEveryPathMatchesReference) {
   EXPECT_LE(240 * 180, TvL1Ops::kWarpPrimalLevelPixels);
 }
 
+// Each parameter set builds only the TV-L1 pipelines its recordings dispatch (TvL1Flow's dry run of a
+// pair and a stream): the stopping rule's gate only with check_every, the fused steps and the dual step
+// with the median only in fixed schedules, the joint range only with normalisation, the texture only
+// when it is on; a TvL1Pair builds one blur fewer (the stream's presmoothing without the
+// normalisation). The flows themselves are pinned by the reference tests of this file, which now run
+// on these pipelines alone (a kernel left out would throw when recorded).
+TEST_F(Tvl1Flow, BuildsOnlyThePipelinesItsParametersUse) {
+  using gpu::ShaderId;
+  ImageOps ops(ctx());
+  const int w = 640, h = 480;
+  TvL1Flow quality(ctx(), ops, w, h, TvL1Params::preset("quality"));
+  const TvL1Ops& q = quality.ops();
+  EXPECT_LT(q.built(), quality.kernels().size());
+  EXPECT_EQ(q.built(ShaderId::tvl1_gate), 1u);
+  EXPECT_EQ(q.built(ShaderId::tvl1_dual_primal) + q.built(ShaderId::tvl1_dual_primal_quad), 0u);
+  EXPECT_EQ(q.built(ShaderId::tvl1_dual_median) + q.built(ShaderId::tvl1_dual_median_quad), 0u);
+  EXPECT_EQ(q.built(ShaderId::tvl1_minmax), 2u);
+  EXPECT_EQ(q.built(ShaderId::tvl1_texture), 0u);
+  EXPECT_EQ(q.built(ShaderId::blur_1d), 3u);  // x with and without the normalisation, y
+
+  TvL1Flow fast(ctx(), ops, w, h, TvL1Params::preset("fast"));
+  EXPECT_EQ(fast.ops().built(ShaderId::tvl1_gate), 0u);
+  EXPECT_GE(fast.ops().built(ShaderId::tvl1_dual_primal_quad), 1u);  // 160x120 and below are fused
+  EXPECT_GE(fast.ops().built(ShaderId::tvl1_dual_median_quad), 1u);
+
+  TvL1Flow video(ctx(), ops, 320, 240, TvL1Params::preset("video"));
+  EXPECT_EQ(video.ops().built(ShaderId::tvl1_minmax), 0u);  // a stream is never normalised
+
+  TvL1Params textured = TvL1Params::preset("quality");
+  textured.texture = true;
+  TvL1Flow texture(ctx(), ops, w, h, textured);
+  EXPECT_EQ(texture.ops().built(ShaderId::tvl1_texture), 2u);
+
+  TvL1Pair pair(ctx(), w, h, TvL1Params::preset("quality"));
+  EXPECT_EQ(pair.flow().ops().built(), q.built() - 1);
+  EXPECT_EQ(pair.flow().ops().built(ShaderId::blur_1d), 2u);
+  // ImageOps' conversion of the 8-bit frames and the two decimating passes of the pyramid's steps.
+  EXPECT_EQ(pair.pipelines(), q.built() - 1 + 3);
+}
+
 // A stream (video mode): three frames through record_frame (ping-pong pyramids, warm start from the
 // previous flow) against the reference given the same warm start.
 TEST_F(Tvl1Flow, StreamMatchesReference) {

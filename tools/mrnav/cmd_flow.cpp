@@ -6,6 +6,7 @@
 
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
 
 #include "command.hpp"
 #include "mrnav/core/config.hpp"
@@ -118,12 +119,14 @@ int run(const Options& o) {
                                    truth->height(), a.width(), a.height()));
   }
   const std::string preset = o.preset.empty() ? "quality" : o.preset;
+  spdlog::debug("flow: images read");
 
   FlowField flow;
   double ms = 0.0;
   std::string device = "cpu reference";
   std::vector<int> iterations;
   std::vector<gpu::StageTime> stages;
+  size_t pipelines = 0;
   if (o.reference) {
     const ImageF fa = to_float(a), fb = to_float(b);
     for (int r = 0; r < o.repeat; ++r) {
@@ -137,16 +140,22 @@ int run(const Options& o) {
   } else {
     gpu::Context ctx;
     device = ctx.device_name();
+    spdlog::debug("flow: Vulkan context ready");
     vision::TvL1Pair pair(ctx, a.width(), a.height(), params);
+    pipelines = pair.pipelines();
+    spdlog::debug("flow: TV-L1 set up, {} pipelines", pipelines);
     for (int r = 0; r < o.repeat; ++r) {
       auto result = pair.run(a, b);
       if (r == 0 || result.ms < ms) ms = result.ms, stages = result.stages;
       flow = std::move(result.flow);
     }
     iterations = pair.flow().iterations();
+    spdlog::debug("flow: computed");
   }
+  spdlog::debug("flow: device released");
 
   io::write_flo(o.out, flow);
+  spdlog::debug("flow: written");
   if (!o.png.empty()) {
     const viz::Rgb rgb = viz::flow_to_rgb(flow);
     io::write_png_rgb(o.png, rgb.width, rgb.height, rgb.pixels.data());
@@ -173,6 +182,7 @@ int run(const Options& o) {
                      {"preset", preset}, {"out", o.out}, {"iterations", total}, {"iterations_per_warp", iterations},
                      {"params", vision::describe(params)}};
     for (const auto& s : stages) j["gpu_ms"][s.name] = s.gpu_ms;
+    if (!o.reference) j["pipelines"] = pipelines;
     if (epe) j["epe"] = epe->mean, j["epe_pixels"] = epe->pixels;
     print_json(j.dump());
   } else {

@@ -64,6 +64,11 @@ struct StageTime {
 class CommandList {
  public:
   CommandList(const Context& ctx, vk::CommandBuffer cmd, vk::DescriptorPool fallback_pool, TimestampLog* log);
+  // A dry run: dispatches are noted in `plan` (gpu/kernel.hpp), nothing is recorded and no buffer is
+  // touched; barriers, copies, fills and marks do nothing. Dispatching a kernel that is declared but not
+  // built throws in a real recording (its owner's plan left it out: a programming error).
+  explicit CommandList(KernelPlan& plan) : plan_(&plan) {}
+  bool dry() const { return plan_ != nullptr; }
 
   vk::CommandBuffer handle() const { return cmd_; }
 
@@ -116,10 +121,11 @@ class CommandList {
   // Binds the pipeline, its buffers (pushed or from the pool) and push constants.
   void bind(const Kernel& kernel, std::initializer_list<BufferRef> buffers, const void* push, uint32_t push_bytes);
 
-  const Context* ctx_;
+  const Context* ctx_ = nullptr;
   vk::CommandBuffer cmd_;
   vk::DescriptorPool pool_;
-  TimestampLog* log_;
+  TimestampLog* log_ = nullptr;
+  KernelPlan* plan_ = nullptr;
   uint32_t dispatches_ = 0;
 };
 

@@ -42,12 +42,29 @@ struct KernelDesc {
 // outside that list.
 std::vector<vk::Format> shader_bindings(const ShaderCode& code);
 
+// How an owner of kernels (ImageOps, vision::TvL1Ops, ...) makes its pipelines at setup.
+enum class Build {
+  Now,       // every pipeline it may dispatch, side by side (build_kernels)
+  Deferred,  // declared only: the caller builds those its recording dispatches (KernelPlan, build_kernels)
+};
+
 class Kernel {
  public:
   Kernel() = default;
+  // Declared and built.
   Kernel(const Context& ctx, const KernelDesc& desc);
   Kernel(Kernel&&) noexcept = default;
   Kernel& operator=(Kernel&&) noexcept = default;
+  // Declared only: what recording needs (name, bindings, push bytes, workgroup size) is read from the
+  // shader and checked against the device, and build() makes the pipeline later. Creating a pipeline
+  // is most of a program's start on a CPU device, so owners make only those their configuration
+  // dispatches (KernelPlan).
+  static Kernel declare(const Context& ctx, const KernelDesc& desc);
+  // Makes the pipeline of a declared kernel (a no-op once built).
+  void build(const Context& ctx);
+  bool declared() const { return name_[0] != '\0'; }
+  bool built() const { return static_cast<bool>(*pipeline_); }
+  ShaderId shader() const { return desc_.shader; }
 
   vk::Pipeline pipeline() const { return *pipeline_; }
   vk::PipelineLayout layout() const { return *layout_; }
@@ -72,15 +89,25 @@ class Kernel {
   uint32_t push_bytes_ = 0;
   std::array<uint32_t, 3> local_size_{1, 1, 1};
   const char* name_ = "";
+  KernelDesc desc_{};
 };
 
-// Several kernels built side by side on up to `threads` threads (0: one per hardware thread): compiling
-// pipelines is most of a program's start, and drivers compile independent pipelines in parallel. Each
-// job's kernel is moved into *target; when any fails, the first error is rethrown after all have ended.
-struct KernelJob {
-  Kernel* target;
-  KernelDesc desc;
+// The kernels a recording dispatches: record it into a CommandList made from a plan (CommandList(KernelPlan&)
+// records nothing and touches no buffer), then build only those (build_kernels). The recording code is
+// the one list of what a configuration uses, so the plan cannot drift from it.
+struct KernelPlan {
+  std::vector<const Kernel*> kernels;  // distinct, in the order of their first dispatch
+  uint32_t dispatches = 0;             // dispatches recorded (direct and indirect)
+  bool has(const Kernel& k) const;
+  void note(const Kernel& k);
 };
-void build_kernels(const Context& ctx, std::span<KernelJob> jobs, unsigned threads = 0);
+
+// Builds the declared, not yet built kernels among `kernels` (with a plan, only those it dispatched) side
+// by side on up to `threads` threads (0: one per hardware thread): drivers compile independent pipelines
+// in parallel. Returns how many it built; when any fails, the first error is rethrown after all have ended.
+size_t build_kernels(const Context& ctx, std::span<Kernel* const> kernels, const KernelPlan* plan = nullptr,
+                     unsigned threads = 0);
+// How many of `kernels` are built.
+size_t built_count(std::span<Kernel* const> kernels);
 
 }  // namespace mrnav::gpu

@@ -50,7 +50,11 @@ static_assert(sizeof(SizePush) == 8);
 
 class ImageOps {
  public:
-  explicit ImageOps(gpu::Context& ctx);
+  // Build::Now makes every pipeline (side by side); Build::Deferred only declares them, and the owner
+  // builds those its recording dispatches (kernels(), gpu::build_kernels with a gpu::KernelPlan).
+  explicit ImageOps(gpu::Context& ctx, gpu::Build build = gpu::Build::Now);
+  // Every kernel, built or declared.
+  std::vector<gpu::Kernel*> kernels();
 
   // src: height rows of row_bytes bytes (buffer size rounded up to 4 bytes).
   void to_float(gpu::CommandList& cmd, PixelFormat format, const gpu::Buffer& src, int row_bytes,

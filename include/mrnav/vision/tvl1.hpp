@@ -84,9 +84,17 @@ struct Indirect {
 //
 // Contract: built once per Context and variant (interpolation, border mask, median radius) at setup; it
 // owns only pipelines, so one instance may record into any number of command lists on its thread.
+// Build::Now makes every pipeline of the variant; Build::Deferred declares them, and the owner builds
+// those its recording dispatches (TvL1Flow does, by a dry run of its recordings).
 class TvL1Ops {
  public:
-  TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_radius);
+  TvL1Ops(gpu::Context& ctx, Interp interp, bool border_mask, int median_radius,
+          gpu::Build build = gpu::Build::Now);
+  // Every kernel of the variant, built or declared.
+  std::vector<gpu::Kernel*> kernels();
+  // Built pipelines, of one shader or in all.
+  size_t built(gpu::ShaderId shader) const;
+  size_t built() const;
 
   // Per-pixel kernels run in workgroups of local_size(); partial_slots() partial sums per workgroup.
   static std::array<uint32_t, 3> local_size();
@@ -184,6 +192,9 @@ class TvL1Ops {
   void unpack(gpu::CommandList& cmd, const gpu::Buffer& src, const gpu::Buffer& u, const gpu::Buffer& v, int n) const;
 
  private:
+  template <class Self, class F>
+  static void each_kernel(Self& self, F&& f);
+
   gpu::Kernel primal_quad_[kQuadShapes][2], dual_quad_[kQuadShapes], dual_primal_quad_[kQuadShapes],
       gradient_quad_[kQuadShapes];
   gpu::Kernel primal_[2], dual_, dual_primal_, warp_, warp_primal_, gradient_, gate_, minmax_[2], median_,
@@ -197,8 +208,13 @@ class TvL1Ops {
 
 class TvL1Flow {
  public:
-  // Throws InputError when params are out of range or the size is empty.
-  TvL1Flow(gpu::Context& ctx, const ImageOps& ops, int width, int height, const TvL1Params& params);
+  // Throws InputError when params are out of range or the size is empty. Build::Now makes the pipelines
+  // that record_pair and record_frame dispatch for these parameters and this size (found by recording
+  // both into a dry CommandList), no others; the ImageOps kernels they use must be built by their owner.
+  // Build::Deferred leaves the building to the caller (kernels(), gpu::build_kernels with a plan of
+  // its own recording, as TvL1Pair does).
+  TvL1Flow(gpu::Context& ctx, const ImageOps& ops, int width, int height, const TvL1Params& params,
+           gpu::Build build = gpu::Build::Now);
   TvL1Flow(const TvL1Flow&) = delete;
   TvL1Flow& operator=(const TvL1Flow&) = delete;
   ~TvL1Flow();
@@ -222,6 +238,10 @@ class TvL1Flow {
   bool record_frame(gpu::CommandList& cmd, const gpu::Buffer& frame);
   // The next record_frame starts a new stream.
   void reset_stream() { stream_frames_ = 0; }
+
+  // The TV-L1 kernels (built or declared) and what is built of them.
+  std::vector<gpu::Kernel*> kernels() { return tvl1_.kernels(); }
+  const TvL1Ops& ops() const { return tvl1_; }
 
   // The flow of the last recorded flow, full resolution, planar u (x) and v (y) in pixels.
   const gpu::Buffer& u() const { return out_u_; }
@@ -307,6 +327,8 @@ class TvL1Pair {
   Result run(const ImageF& i0, const ImageF& i1);
 
   const TvL1Flow& flow() const { return *flow_; }
+  // Pipelines built (those run() dispatches: ImageOps' and TV-L1's).
+  size_t pipelines() const;
 
  private:
   Result run_recorded(const std::function<void(gpu::CommandList&)>& inputs);
