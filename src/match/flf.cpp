@@ -382,8 +382,16 @@ struct FlfDetector::Impl {
   gpu::FrameRing ring;
 
   Impl(gpu::Context& c, int mw, int mh)
-      : ops(c), stage(c, mw, mh), src(c, gpu::round4(size_t(mw) * size_t(mh)), gpu::MemoryUse::Upload),
-        grey(c, vision::float_bytes(mw, mh)), ring(c, 1) {}
+      : ops(c, gpu::Build::Deferred), stage(c, mw, mh),
+        src(c, gpu::round4(size_t(mw) * size_t(mh)), gpu::MemoryUse::Upload), grey(c, vision::float_bytes(mw, mh)),
+        ring(c, 1) {
+    // Of ImageOps, only the grey conversions detect() records: one pixel and four pixels per invocation
+    // (an image of any width up to the maximum may come).
+    gpu::KernelPlan plan;
+    gpu::CommandList dry(plan);
+    for (int w : {1, 4}) ops.to_float(dry, vision::PixelFormat::Grey, src.device(), w, grey, w, 1);
+    gpu::build_kernels(c, ops.kernels(), &plan);
+  }
 };
 
 FlfDetector::FlfDetector(gpu::Context& ctx, const FlfParams& params, int max_width, int max_height)
