@@ -325,7 +325,7 @@ TEST(Mrnavd, ConfigErrorsAreOneLineAndExitTwo) {
 // written beside FILE; a source that is not there is a usage error, and nothing is written.
 TEST(Mrnavd, RecordsAGoalFromTheSourceAndExits) {
   const auto grove = test::data_file("flow/middlebury-grove3/frame10.png");
-  if (!grove) GTEST_SKIP() << "shared data not found (MRNAV_DATA)";
+  if (!grove) GTEST_FAIL() << "shared data not found (MRNAV_DATA)";
   const fs::path scratch = test::scratch_dir();
   const fs::path goal = scratch / "goal" / "goal.json";
   Child d({kMrnavd, "--config", kShippedConfig, "--source", "dir:" + grove->parent_path().string(), "--record-goal",

@@ -152,7 +152,7 @@ MRNAV_KERNEL_CASES(DepthKernels, test::kAwkwardSizes);
 // Real geometry: the TUM pair's depth image, its lens distortion and its ground-truth motion.
 TEST_F(Depth, KernelsMatchReferenceOnTumGeometry) {
   auto tum = test::load_tum_pair();
-  if (!tum) GTEST_SKIP() << "shared data not found: rgbd/tum-fr1-desk-a";
+  if (!tum) GTEST_FAIL() << "shared data not found: rgbd/tum-fr1-desk-a";
   check_pair_against_reference(ctx(), tum->k, tum->depth_a, tum->truth, true,
                                random_state(tum->k.width, tum->k.height, 3));
 }
@@ -161,7 +161,7 @@ TEST_F(Depth, KernelsMatchReferenceOnTumGeometry) {
 // the first-order error), also on the TUM geometry with its 1.4 degree rotation.
 TEST_F(Depth, InverseDepthFromExactFlowIsExact) {
   auto tum = test::load_tum_pair();
-  if (!tum) GTEST_SKIP() << "shared data not found: rgbd/tum-fr1-desk-a";
+  if (!tum) GTEST_FAIL() << "shared data not found: rgbd/tum-fr1-desk-a";
   const Intrinsics& k = tum->k;
   DepthFusion fusion(ctx(), camera_file(k), ImageF(k.width, k.height, 0.5f));
   const FlowField flow = test::flow_from_depth(tum->depth_a, k, tum->truth);

@@ -106,7 +106,7 @@ TEST_F(Ego, FlowFitPassMatchesReference) {
 // Real frames (TUM, with its lens distortion) through the photometric pass at the finest level.
 TEST_F(Ego, PhotometricPassOnRealFramesMatchesReference) {
   auto tum = test::load_tum_pair();
-  if (!tum) GTEST_SKIP() << "shared data not found: rgbd/tum-fr1-desk-a";
+  if (!tum) GTEST_FAIL() << "shared data not found: rgbd/tum-fr1-desk-a";
   const int w = tum->k.width, h = tum->k.height;
   Egomotion ego(ctx(), ops(), tum->k, {{w, h, 1.0, 1.0}});
   ImageF rho(w, h, 0.8f);
@@ -287,7 +287,7 @@ TEST_F(Ego, DegenerateInputIsFlaggedNotNaN) {
 // with the pair's depth image as translational basis (and, measured only, with a constant depth).
 TEST_F(Ego, TumPairRotationWithinBound) {
   auto tum = test::load_tum_pair();
-  if (!tum) GTEST_SKIP() << "shared data not found: rgbd/tum-fr1-desk-a";
+  if (!tum) GTEST_FAIL() << "shared data not found: rgbd/tum-fr1-desk-a";
   const int w = tum->k.width, h = tum->k.height;
   ImagePyramid pa(ctx(), ops(), w, h), pb(ctx(), ops(), w, h);
   gpu::Buffer ia = to_gpu(ctx(), tum->a), ib = to_gpu(ctx(), tum->b);

@@ -44,10 +44,11 @@ struct Tolerance {
 
 // The shared data folder: $MRNAV_DATA, else <source>/../shared/data. Empty when neither exists.
 std::optional<std::filesystem::path> data_dir();
-// Full path of a file under the data folder; skips the test (saying which file) when it is missing.
+// Full path of a file under the data folder; fails the test (saying which file) when it is missing:
+// the real-data checks are part of the suite, not optional.
 #define MRNAV_REQUIRE_DATA(var, relative)                                                    \
   auto var##_opt = ::mrnav::test::data_file(relative);                                       \
-  if (!var##_opt) GTEST_SKIP() << "shared data not found: " << (relative)                    \
+  if (!var##_opt) GTEST_FAIL() << "shared data not found: " << (relative)                    \
                                << " (set MRNAV_DATA to the shared data folder)";             \
   const std::filesystem::path var = *var##_opt
 std::optional<std::filesystem::path> data_file(const std::string& relative);

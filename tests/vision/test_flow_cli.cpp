@@ -163,7 +163,7 @@ TEST_F(FlowCli, BadInputIsOneLineAndExitTwo) {
 // quality preset at its size). Times are printed, never asserted.
 TEST_F(FlowCli, BenchFlowReportsEveryPairAndVideoRow) {
   const auto data = test::data_dir();
-  if (!data || !fs::exists(*data / "flow/sintel-alley_1/clean/frame_0004.png")) GTEST_SKIP() << "shared data not found";
+  if (!data || !fs::exists(*data / "flow/sintel-alley_1/clean/frame_0004.png")) GTEST_FAIL() << "shared data not found";
   const Result r = mrnav("bench flow --json --repeat 1 --frames 10 --skip-opencv-tvl1 --data " + data->string());
   ASSERT_EQ(r.status, 0) << r.err;
   const auto j = nlohmann::json::parse(r.out);

@@ -117,7 +117,7 @@ void Tvl1Flow::check_pyramid(double zoom) {
 // another step.
 TEST_F(Tvl1Flow, WholeFlowMatchesReference) {
   auto [g0, g1] = small_grove(160, 120);
-  if (g0.empty()) GTEST_SKIP() << "shared data not found: flow/middlebury-grove3";
+  if (g0.empty()) GTEST_FAIL() << "shared data not found: flow/middlebury-grove3";
   // Synthetic: a smooth random image and the same shifted by (1.7, -0.8) px.
   const ImageF s0 = test::smooth_random_image(96, 72, 9, 2.0);
   const ImageF s1 = ref::warp(s0, ImageF(96, 72, -1.7f), ImageF(96, 72, 0.8f), Interp::Bicubic);
@@ -248,7 +248,7 @@ TEST_F(Tvl1Flow, BuildsOnlyThePipelinesItsParametersUse) {
 // previous flow) against the reference given the same warm start.
 TEST_F(Tvl1Flow, StreamMatchesReference) {
   auto s0 = test::data_file("flow/sintel-alley_1/clean/frame_0001.png");
-  if (!s0) GTEST_SKIP() << "shared data not found: flow/sintel-alley_1/clean";
+  if (!s0) GTEST_FAIL() << "shared data not found: flow/sintel-alley_1/clean";
   std::vector<ImageF> frames;
   for (int i = 1; i <= 3; ++i)
     frames.push_back(to_float(resize_area(
@@ -365,7 +365,7 @@ TEST_F(Tvl1Flow, RecoversAKnownTranslation) {
 // WholeFlowMatchesReference.
 TEST_F(Tvl1Flow, WholeFlowWithTextureMatchesReference) {
   auto [g0, g1] = small_grove(160, 120);
-  if (g0.empty()) GTEST_SKIP() << "shared data not found: flow/middlebury-grove3";
+  if (g0.empty()) GTEST_FAIL() << "shared data not found: flow/middlebury-grove3";
   const ImageF a = to_float(g0), b = to_float(g1);
   ImageOps ops(ctx());
   Buffer ba = to_gpu(a), bb = to_gpu(b);
