@@ -9,12 +9,14 @@
 #include <random>
 
 #include <Eigen/Cholesky>
+#include <fmt/core.h>
 #include <Eigen/Geometry>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/features2d.hpp>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/core/log.hpp"
 #include "mrnav/core/stats.hpp"
 #include "mrnav/ego/camera_model.hpp"
@@ -471,6 +473,74 @@ TwoViewEstimate estimate_two_view(const Correspondences& c, double focal, const 
     }
   }
   return est;
+}
+
+Prewarp parse_prewarp(const std::string& name) {
+  if (name == "none") return Prewarp::None;
+  if (name == "rotation") return Prewarp::Rotation;
+  if (name == "homography") return Prewarp::Homography;
+  throw InputError(fmt::format("unknown pre-warp '{}' (expected none, rotation or homography)", name));
+}
+
+ImageF warp_homography(const ImageF& b, const Eigen::Matrix3d& h, const ImageF& fill) {
+  ImageF out(fill.width(), fill.height());
+  for (int y = 0; y < out.height(); ++y)
+    for (int x = 0; x < out.width(); ++x) {
+      const Eigen::Vector3d q = h * Eigen::Vector3d(x, y, 1.0);
+      const double bx = q.x() / q.z(), by = q.y() / q.z();
+      const bool inside = q.z() > 0 && bx >= 0 && by >= 0 && bx <= b.width() - 1 && by <= b.height() - 1;
+      out(x, y) = inside ? float(bilinear(b, bx, by)) : fill(x, y);
+    }
+  return out;
+}
+
+FlowField compose_prewarp(const FlowField& residual, const Eigen::Matrix3d& h, int width_b, int height_b) {
+  constexpr float kUnknown = 1e10f;  // the .flo convention (flow_known)
+  FlowField out(residual.width(), residual.height(), kUnknown);
+  for (int y = 0; y < out.height(); ++y)
+    for (int x = 0; x < out.width(); ++x) {
+      const float u = residual.u(x, y), v = residual.v(x, y);
+      if (!flow_known(u, v)) continue;
+      const Eigen::Vector3d q = h * Eigen::Vector3d(x + u, y + v, 1.0);
+      const double bx = q.x() / q.z(), by = q.y() / q.z();
+      if (!(q.z() > 0) || bx < 0 || by < 0 || bx > width_b - 1 || by > height_b - 1) continue;
+      out.u(x, y) = float(bx - x);
+      out.v(x, y) = float(by - y);
+    }
+  return out;
+}
+
+Eigen::Matrix3d prewarp_homography(Prewarp kind, const TwoViewEstimate& e, const Correspondences& c,
+                                   const Intrinsics& k) {
+  Eigen::Matrix3d km;
+  km << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1;
+  Eigen::Matrix3d hn = Eigen::Matrix3d::Identity();  // normalised A -> normalised B
+  if (kind == Prewarp::Rotation && e.ok()) hn = e.motion.rotation_matrix().transpose();
+  if (kind == Prewarp::Homography && c.size() >= 8) {
+    std::vector<size_t> idx(c.size());
+    std::iota(idx.begin(), idx.end(), size_t{0});
+    cv::setRNGSeed(1);
+    const cv::Mat hm = cv::findHomography(to_cv(c.a, idx), to_cv(c.b, idx), cv::RANSAC, 1.0 / (0.5 * (k.fx + k.fy)));
+    if (hm.rows == 3 && hm.cols == 3) cv::cv2eigen(hm, hn);
+  }
+  if (!hn.allFinite()) hn.setIdentity();
+  return km * hn * km.inverse();
+}
+
+TwoViewFlows two_view_flows(const ImageF& a, const ImageF& b, const Intrinsics& k, const TwoViewParams& p,
+                            const FlowFunction& flow, FlowField forward, FlowField backward) {
+  TwoViewFlows out{std::move(forward), std::move(backward)};
+  if (p.prewarp == Prewarp::None) return out;
+  for (int pass = 0; pass < p.prewarp_passes; ++pass) {
+    const Correspondences c = flow_correspondences(out.forward, k, p, &out.backward);
+    const TwoViewEstimate e = estimate_two_view(c, 0.5 * (k.fx + k.fy), p);
+    const Eigen::Matrix3d h = prewarp_homography(p.prewarp, e, c, k), hinv = h.inverse();
+    out.forward = compose_prewarp(flow(a, warp_homography(b, h, a)), h, b.width(), b.height());
+    out.backward = compose_prewarp(flow(b, warp_homography(a, hinv, b)), hinv, a.width(), a.height());
+    out.homography = h;
+    out.flow_runs += 2;
+  }
+  return out;
 }
 
 OrbTwoView orb_two_view(const ImageU8& a, const ImageU8& b, const Intrinsics& k, int n_features,

@@ -13,6 +13,8 @@
 #include "mrnav/ego/sequence.hpp"
 #include "mrnav/ego/two_view.hpp"
 #include "mrnav/sim/sequence.hpp"
+#include "mrnav/vision/tvl1.hpp"
+#include "synthetic.hpp"
 #include "test_support.hpp"
 
 using namespace mrnav;
@@ -238,6 +240,98 @@ TEST(TwoViewRendered, StandingStillIsFlagged) {
     EXPECT_TRUE(e.flags & kTwoViewStill) << fmt::format("{}", fmt::join(e.flag_names(), " "));
     EXPECT_TRUE(e.flags & kTwoViewPureRotation);
     EXPECT_LT(rad2deg(e.motion.rotation.norm()), 0.01);
+  }
+}
+
+// The pre-warp (two_view.hpp two_view_flows) on the synthetic room (tests/ego/synthetic.hpp), exact images
+// and flow: the camera at A, and at B turned about its own centre by `turn` (yaw, pitch, roll in degrees)
+// after moving `forward` metres along its axis.
+struct TurnPair {
+  Intrinsics k;
+  ImageF a, b;
+  FlowField flow;  // exact A -> B
+  Motion truth;
+};
+TurnPair turn_pair(int w, int h, const Eigen::Vector3d& turn_deg, double forward) {
+  TurnPair p;
+  p.k = test::test_camera(w, h);
+  const test::SyntheticScene scene;
+  const Eigen::Isometry3d t_wa = test::camera_pose(1.0, 0.3, deg2rad(5), 1.0, deg2rad(5));
+  Eigen::Isometry3d t_ab = Eigen::Isometry3d::Identity();
+  t_ab.linear() = rotation_from_vector(Eigen::Vector3d(deg2rad(turn_deg.y()), deg2rad(turn_deg.x()), deg2rad(turn_deg.z())));
+  t_ab.translation() = Eigen::Vector3d(0, 0, forward);
+  const Eigen::Isometry3d t_wb = t_wa * t_ab;
+  p.a = scene.render(p.k, t_wa);
+  p.b = scene.render(p.k, t_wb);
+  p.flow = scene.flow(p.k, t_wa, t_wb);
+  p.truth = Motion::between(t_wa, t_wb);
+  return p;
+}
+
+// Without translation the composed flow of a zero residual through the rotation's pre-warp is the exact
+// flow, and B warped by it is A: the convention of h (pixels of A to pixels of B) and of the composition.
+TEST(TwoViewPrewarp, RotationPrewarpIsTheExactFlowOfARotation) {
+  const TurnPair p = turn_pair(160, 120, {12, -4, 3}, 0.0);
+  TwoViewEstimate e;
+  e.motion = p.truth;
+  const Eigen::Matrix3d h = prewarp_homography(Prewarp::Rotation, e, {}, p.k);
+  const FlowField composed = compose_prewarp(FlowField(160, 120, 0.0f), h, 160, 120);
+  double worst = 0, diff_warped = 0, diff_plain = 0;
+  int known = 0;
+  const ImageF warped = warp_homography(p.b, h, p.a);
+  for (int y = 0; y < 120; ++y)
+    for (int x = 0; x < 160; ++x) {
+      if (!flow_known(p.flow.u(x, y), p.flow.v(x, y))) continue;
+      ASSERT_TRUE(flow_known(composed.u(x, y), composed.v(x, y))) << x << "," << y;
+      worst = std::max({worst, double(std::abs(composed.u(x, y) - p.flow.u(x, y))),
+                        double(std::abs(composed.v(x, y) - p.flow.v(x, y)))});
+      diff_warped += std::abs(warped(x, y) - p.a(x, y)), diff_plain += std::abs(p.b(x, y) - p.a(x, y));
+      ++known;
+    }
+  ASSERT_GT(known, 160 * 120 / 2);
+  EXPECT_LT(worst, 1e-3);  // pixels
+  // Bilinear resampling of the rendered texture against rendering it: a grey level or two.
+  EXPECT_LT(diff_warped / known, 2.0);
+  EXPECT_GT(diff_plain / known, 10 * diff_warped / known);
+  // Where h x leaves B the composed flow is unknown (the warped image there is A's own pixel).
+  int unknown = 0;
+  for (int y = 0; y < 120; ++y)
+    for (int x = 0; x < 160; ++x) unknown += !flow_known(composed.u(x, y), composed.v(x, y));
+  EXPECT_GT(unknown, 0);
+}
+
+class TwoViewPrewarpFlow : public test::GpuTest {};
+
+// A large turn with a forward step (12 degrees of yaw, 4 of pitch, 3 of roll, 0.15 m): TV-L1 of the plain
+// pair keeps under 5% of the grid through the forward-backward check and the estimate is degrees off.
+// Through the pre-warp of that first estimate (either kind) the residual flow is small and the rotation
+// comes out at the precision of a small motion. (At 14 degrees of yaw the first estimate is off by as
+// much as the turn and the pre-warp cannot help: docs/egomotion.md.)
+TEST_F(TwoViewPrewarpFlow, LargeTurnIsRecoveredThroughThePrewarp) {
+  const TurnPair p = turn_pair(320, 240, {12, 4, 3}, 0.15);
+  vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
+  const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
+  TwoViewParams tp;
+  const FlowField forward = flow(p.a, p.b), backward = flow(p.b, p.a);
+  const Correspondences plain_c = flow_correspondences(forward, p.k, tp, &backward);
+  const TwoViewEstimate plain = estimate_two_view(plain_c, p.k.fx, tp);
+  const double plain_err = rotation_error_deg(plain.motion.rotation, p.truth.rotation);
+  std::printf("plain: %zu points, rotation error %.4f deg\n", plain_c.size(), plain_err);
+  EXPECT_LT(plain_c.size(), 80 * 60 / 20);  // the 4 px grid: what the pre-warp is for
+  EXPECT_GT(plain_err, 1.0);
+  for (const Prewarp kind : {Prewarp::Rotation, Prewarp::Homography}) {
+    tp.prewarp = kind;
+    const TwoViewFlows f = two_view_flows(p.a, p.b, p.k, tp, flow, forward, backward);
+    EXPECT_EQ(f.flow_runs, 2);
+    const Correspondences c = flow_correspondences(f.forward, p.k, tp, &f.backward);
+    const TwoViewEstimate e = estimate_two_view(c, p.k.fx, tp);
+    const double err = rotation_error_deg(e.motion.rotation, p.truth.rotation);
+    const double dir = direction_error_deg(e.motion.translation, p.truth.translation);
+    std::printf("pre-warp %d: %zu points, rotation error %.4f deg, direction error %.2f deg\n", int(kind), c.size(),
+                err, dir);
+    EXPECT_GT(c.size(), 10 * plain_c.size());
+    EXPECT_LT(err, 0.1);
+    EXPECT_LT(dir, 3.0);
   }
 }
 

@@ -47,6 +47,8 @@ struct Options {
   bool per_pair = false;
   bool no_backward = false;
   double fb = TwoViewParams{}.fb_threshold_px;
+  std::string prewarp = "none";
+  int prewarp_passes = TwoViewParams{}.prewarp_passes;
   bool json = false;
   std::string flow_cache;  // a folder of .flo files: read when present, else computed and written
 };
@@ -103,6 +105,9 @@ int run(const Options& o) {
   tvp.grid_step = o.grid;
   tvp.border = o.border;
   tvp.fb_threshold_px = o.fb;
+  tvp.prewarp = parse_prewarp(o.prewarp);
+  tvp.prewarp_passes = o.prewarp_passes;
+  if (tvp.prewarp != Prewarp::None && o.no_backward) throw InputError("--prewarp needs the backward flow");
 
   std::map<std::string, Row> rows;
   const std::vector<std::string> order{"two-view", "flow-fit", "gradients", "orb"};
@@ -156,10 +161,18 @@ int run(const Options& o) {
     }
     if (rows.count("two-view")) {
       const int64_t t0 = monotonic_ns();
-      const TwoViewEstimate e = estimate_two_view(*flow, k, tvp, backward ? &*backward : nullptr);
+      int plain_points = -1;
+      std::optional<FlowField> tv_flow = flow, tv_backward = backward;
+      if (tvp.prewarp != Prewarp::None) {
+        plain_points = int(flow_correspondences(*flow, k, tvp, &*backward).size());
+        TwoViewFlows f = two_view_flows(a, b, k, tvp, [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; },
+                                        *flow, *backward);
+        tv_flow = std::move(f.forward), tv_backward = std::move(f.backward);
+      }
+      const TwoViewEstimate e = estimate_two_view(*tv_flow, k, tvp, tv_backward ? &*tv_backward : nullptr);
       const double ms = flow_ms + backward_ms + ns_to_ms(monotonic_ns() - t0);
       // How well the flow fits the true motion: the robust scale of its Sampson errors under the truth.
-      const Correspondences c = flow_correspondences(*flow, k, tvp, backward ? &*backward : nullptr);
+      const Correspondences c = flow_correspondences(*tv_flow, k, tvp, tv_backward ? &*tv_backward : nullptr);
       auto sigma_at = [&](const Motion& m) {
         std::vector<double> r;
         for (size_t q = 0; q < c.size(); ++q) r.push_back(std::abs(sampson_error(c.a[q], c.b[q], m)));
@@ -171,7 +184,7 @@ int run(const Options& o) {
       pj["truth_direction_sigma_px"] = sigma_at({e.motion.rotation, truth.translation});
       record("two-view", e.motion, ms, e.flags != 0,
              {{"flags", e.flag_names()}, {"sigma_px", e.sigma_px}, {"rotation_sigma_deg", e.rotation_sigma_deg},
-              {"direction_sigma_deg", e.direction_sigma_deg}, {"points", e.points},
+              {"direction_sigma_deg", e.direction_sigma_deg}, {"points", e.points}, {"plain_points", plain_points},
               {"initial_rotation_error_deg", rotation_error_deg(e.initial.rotation, truth.rotation)}});
     }
     if (paper) {
@@ -249,6 +262,12 @@ Runner setup(CLI::App& cmd) {
   cmd.add_option("--features", o->features, "orb: features per image")->capture_default_str();
   cmd.add_flag("--per-pair", o->per_pair, "print each pair's errors");
   cmd.add_option("--fb", o->fb, "two-view: forward-backward threshold, pixels")->capture_default_str();
+  cmd.add_option("--prewarp", o->prewarp, "two-view: global pre-warp for large motion (none, rotation, homography)")
+      ->check(CLI::IsMember({"none", "rotation", "homography"}))
+      ->capture_default_str();
+  cmd.add_option("--prewarp-passes", o->prewarp_passes, "two-view: pre-warps, each from the last estimate")
+      ->check(CLI::Range(1, 5))
+      ->capture_default_str();
   cmd.add_flag("--no-backward", o->no_backward, "two-view: no backward flow (no forward-backward check)");
   cmd.add_option("--flow-cache", o->flow_cache,
                  "a folder for the TV-L1 flows (FROM-TO.flo): read when there, else computed and written; "

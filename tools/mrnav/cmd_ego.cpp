@@ -100,6 +100,8 @@ struct PipelineOptions {
   bool no_fused_basis = false;
   int depth_stride = 2;
   int epipolar = 2;
+  std::string prewarp = "none";
+  int prewarp_passes = 1;
 };
 
 void add_pipeline_options(CLI::App& cmd, PipelineOptions& o) {
@@ -118,6 +120,13 @@ void add_pipeline_options(CLI::App& cmd, PipelineOptions& o) {
   cmd.add_flag("--no-esm", o.no_esm, "gradients: grad I_A alone instead of the ESM average");
   cmd.add_flag("--no-fused-basis", o.no_fused_basis, "keep the static bases (do not feed the fused depth back)");
   cmd.add_option("--epipolar-passes", o.epipolar, "flow fit: passes of the depth-free (epipolar) refinement")
+      ->capture_default_str();
+  cmd.add_option("--prewarp", o.prewarp, "two-view with the computed TV-L1 flow: global pre-warp of B for large "
+                                         "motion from a first estimate (none, rotation, homography)")
+      ->check(CLI::IsMember({"none", "rotation", "homography"}))
+      ->capture_default_str();
+  cmd.add_option("--prewarp-passes", o.prewarp_passes, "two-view: pre-warps, each from the last estimate")
+      ->check(CLI::Range(1, 5))
       ->capture_default_str();
   cmd.add_option("--depth-stride", o.depth_stride, "flow fit and depth stage on every Nth pixel (1 or 2)")
       ->check(CLI::IsMember({1, 2}))
@@ -142,7 +151,20 @@ PipelineParams pipeline_params(const PipelineOptions& o) {
   p.depth_stride = o.depth_stride;
   if (o.epipolar < 0 || o.epipolar > 20) throw InputError("--epipolar-passes must be in [0, 20]");
   p.epipolar_passes = o.epipolar;
+  p.two_view.prewarp = parse_prewarp(o.prewarp);
+  p.two_view.prewarp_passes = o.prewarp_passes;
   return p;
+}
+
+// The two-view pre-warp (--prewarp): the flows through it, in place (two_view.hpp two_view_flows); the
+// depth stage then gets the composed flow too.
+void prewarp_flows(const ImageF& a, const ImageF& b, const Intrinsics& k, const TwoViewParams& p,
+                   vision::TvL1Pair& tvl1, FlowField& forward, FlowField& backward) {
+  if (p.prewarp == Prewarp::None) return;
+  TwoViewFlows f = two_view_flows(a, b, k, p, [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; },
+                                  std::move(forward), std::move(backward));
+  forward = std::move(f.forward);
+  backward = std::move(f.backward);
 }
 
 gpu::Context& context() {
@@ -227,7 +249,10 @@ int run_pair(const EgoOptions& o) {
     vision::TvL1Pair tvl1(ctx, a.width(), a.height(), vision::TvL1Params::preset("quality"));
     const int64_t t0 = monotonic_ns();
     flow = tvl1.run(a, b).flow;
-    if (o.pipeline.method == "two-view") backward = tvl1.run(b, a).flow;  // for its forward-backward check
+    if (o.pipeline.method == "two-view") {
+      backward = tvl1.run(b, a).flow;  // for its forward-backward check
+      prewarp_flows(a, b, cam.intrinsics, pipeline_params(o.pipeline).two_view, tvl1, *flow, *backward);
+    }
     flow_ms = ns_to_ms(monotonic_ns() - t0);
   }
   const vision::ImageOps ops(ctx);
@@ -318,9 +343,12 @@ int run_real(const EgoOptions& o, const Sequence& seq, const CameraFile& cam, co
     const int jdx = i + o.gap;
     const ImageF a = seq.frame(i), b = seq.frame(jdx);
     const int64_t t0 = monotonic_ns();
-    const FlowField flow = tvl1.run(a, b).flow;
+    FlowField flow = tvl1.run(a, b).flow;
     std::optional<FlowField> backward;
-    if (pp.method == MotionMethod::TwoView) backward = tvl1.run(b, a).flow;  // its forward-backward check
+    if (pp.method == MotionMethod::TwoView) {
+      backward = tvl1.run(b, a).flow;  // its forward-backward check
+      prewarp_flows(a, b, k, pp.two_view, tvl1, flow, *backward);
+    }
     pipe.reset();
     if (auto r = pipe.push(a); !r) throw Error(r.error().what);
     PairExtras ex;

@@ -16,6 +16,7 @@
 // CPU work (Eigen and OpenCV): a few ten thousand correspondences a pair. The per-correspondence sums of
 // the refinement are the kind of reduction ego_epipolar.comp does on the GPU, where they could move.
 #include <cstdint>
+#include <functional>
 #include <span>
 #include <string>
 #include <vector>
@@ -27,6 +28,12 @@
 #include "mrnav/ego/motion.hpp"
 
 namespace mrnav::ego {
+
+// Global pre-warp of B before the flow is computed again (docs/egomotion.md, "Pre-warp for large
+// motion"): none; the infinite homography of a first estimate's rotation; or a robust homography fitted
+// to the first estimate's correspondences.
+enum class Prewarp { None, Rotation, Homography };
+Prewarp parse_prewarp(const std::string& name);  // "none", "rotation", "homography" (InputError otherwise)
 
 struct TwoViewParams {
   int grid_step = 4;               // pixels between grid correspondences (both axes)
@@ -47,6 +54,8 @@ struct TwoViewParams {
   double degenerate_ratio = 2.0;
   int min_points = 30;
   uint64_t seed = 1;               // of the initialiser's subset and of RANSAC
+  Prewarp prewarp = Prewarp::None;  // two_view_flows: the pre-warp for large motion
+  int prewarp_passes = 1;           // two_view_flows: pre-warps, each from the previous pass's estimate
 };
 
 enum TwoViewFlag : uint32_t {
@@ -102,6 +111,33 @@ double sampson_error(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const M
 // uses them (exposed for tests/ego/test_two_view.cpp).
 Motion retract_two_view(const Motion& m, const Eigen::Matrix<double, 5, 1>& step);
 Eigen::MatrixXd sampson_jacobian(const Correspondences& c, const Motion& m);
+
+// The pre-warp (two_view_flows). `h` maps pixels of A to pixels of B (homogeneous, h x ~ x_B).
+// warp_homography: B resampled at h x (bilinear); where h x is outside B the pixel of `fill` (A, the same
+// size) is taken, so the warped image has no artificial edge for the flow to lock on to.
+ImageF warp_homography(const ImageF& b, const Eigen::Matrix3d& h, const ImageF& fill);
+// The flow A -> B of a flow A -> B' with B'(x) = B(h x): x -> h (x + f'(x)), unknown where f' is unknown
+// or its end lands outside B (so the fill of warp_homography gives no correspondence).
+FlowField compose_prewarp(const FlowField& residual, const Eigen::Matrix3d& h, int width_b, int height_b);
+// The pre-warp homography of an estimate: rotation, the infinite homography K R_AB^T K^-1 (pinhole K:
+// the residual flow takes up what lens distortion adds); homography, the robust fit to `c` (normalised,
+// x_B ~ H x_A) carried to pixels. The identity when there is nothing to fit.
+Eigen::Matrix3d prewarp_homography(Prewarp kind, const TwoViewEstimate& e, const Correspondences& c,
+                                   const Intrinsics& k);
+
+// Flow A -> B and B -> A for the two-view estimate, from the plain flows `forward` and `backward` (the
+// caller's, computed or cached). With p.prewarp: the plain flows give a first estimate,
+// its homography h pre-warps B (and h^-1 pre-warps A for the backward flow), the flows of A to the warped B
+// (and of B to the warped A) are computed and composed back (compose_prewarp), p.prewarp_passes times.
+// Large rotations (1 s gaps of a hand-held camera) leave a residual flow that TV-L1 follows.
+struct TwoViewFlows {
+  FlowField forward, backward;
+  Eigen::Matrix3d homography = Eigen::Matrix3d::Identity();  // the last pre-warp (identity: none)
+  int flow_runs = 0;
+};
+using FlowFunction = std::function<FlowField(const ImageF& from, const ImageF& to)>;
+TwoViewFlows two_view_flows(const ImageF& a, const ImageF& b, const Intrinsics& k, const TwoViewParams& p,
+                            const FlowFunction& flow, FlowField forward, FlowField backward);
 
 // The feature-based peer: OpenCV ORB (n_features, FAST threshold 20), brute-force Hamming matching with
 // cross-check, the same undistortion, cv::findEssentialMat (RANSAC, 0.999, threshold_px) and
