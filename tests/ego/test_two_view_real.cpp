@@ -10,6 +10,7 @@
 #include <fmt/ranges.h>
 #include <gtest/gtest.h>
 
+#include "mrnav/core/stats.hpp"
 #include "mrnav/ego/camera_model.hpp"
 #include "mrnav/ego/sequence.hpp"
 #include "mrnav/ego/two_view.hpp"
@@ -52,12 +53,13 @@ class TwoViewReal : public test::GpuTest {
     TwoViewEstimate estimate;
     Motion truth;
   };
-  Result run(const Sequence& s, int i, int j) {
+  Result run(const Sequence& s, int i, int j, const TwoViewParams& p = {}) {
     const auto& k = s.camera().intrinsics;
     vision::TvL1Pair tvl1(ctx(), k.width, k.height, vision::TvL1Params::preset("quality"));
     const ImageF a = s.frame(i), b = s.frame(j);
-    const FlowField forward = tvl1.run(a, b).flow, backward = tvl1.run(b, a).flow;
-    return {estimate_two_view(forward, k, TwoViewParams{}, &backward), s.motion(i, j)};
+    const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
+    const TwoViewFlows f = two_view_flows(a, b, k, p, flow, flow(a, b), flow(b, a));
+    return {estimate_two_view(f.forward, k, p, &f.backward), s.motion(i, j)};
   }
   void check(const Result& r, double rotation_bound, double direction_bound) {
     const double rot = rotation_error_deg(r.estimate.motion.rotation, r.truth.rotation);
@@ -105,6 +107,25 @@ TEST_F(TwoViewReal, TumLongOfficeHeldOutPair) {
   MRNAV_REQUIRE_DATA(dir, "seq/tum-fr3-long-office-1hz");
   const Sequence s = read_sequence(dir, std::nullopt);
   check(run(s, 12, 13), 1.0, 5.0);
+}
+
+// The pre-warp (--prewarp homography) on the held-out pairs of the 1 s sequence with the largest
+// rotations (9.5 to 11 degrees), chosen on the development frames 0-9 and frozen before these were run
+// (docs/egomotion.md, "Pre-warp: what it changes"). mrnav bench ego --first 9 --prewarp homography:
+// 0.22, 0.41 and 0.36 degrees; without it 0.51, 1.74 and 0.87.
+TEST_F(TwoViewReal, TumLongOfficeHeldOutLargeTurnsThroughThePrewarp) {
+  MRNAV_REQUIRE_DATA(dir, "seq/tum-fr3-long-office-1hz");
+  const Sequence s = read_sequence(dir, std::nullopt);
+  std::vector<double> plain, warped;
+  for (const int i : {12, 13, 15}) {
+    const Result r = run(s, i, i + 1), w = run(s, i, i + 1, TwoViewParams{.prewarp = Prewarp::Homography});
+    plain.push_back(rotation_error_deg(r.estimate.motion.rotation, r.truth.rotation));
+    warped.push_back(rotation_error_deg(w.estimate.motion.rotation, w.truth.rotation));
+    std::printf("pair %d-%d: rotation error %.3f deg plain, %.3f deg pre-warped\n", i, i + 1, plain.back(), warped.back());
+    check(w, 0.6, 3.0);
+  }
+  EXPECT_LT(stats::median(warped), 0.5);
+  EXPECT_LT(stats::median(warped), stats::median(plain));
 }
 
 TEST_F(TwoViewReal, TumFr1DeskPairWithDistortion) {
