@@ -336,3 +336,41 @@ TEST_F(TwoViewPrewarpFlow, LargeTurnIsRecoveredThroughThePrewarp) {
 }
 
 }  // namespace
+namespace {
+
+// A nearly planar view: the far wall of the synthetic room from 1.2 m (it fills the view) with a small box
+// 0.1-0.3 m in front of it, 1.4 degrees of rotation and 4 cm of translation in random directions (the
+// geometry of the TUM fr1/desk pair). The homography pre-warp leaves the box's parallax as the residual
+// flow. Six pairs with TV-L1 flow; the plain flow gives 0.005-0.017 degrees and, on one pair, the
+// planar ambiguity's other solution (1.2 degrees, 40 degrees of direction).
+TEST_F(TwoViewPrewarpFlow, NearlyPlanarViewThroughTheHomographyPrewarp) {
+  test::SyntheticScene scene;
+  scene.boxes.push_back({Eigen::Vector3d(5.7, -0.15, 0.9), Eigen::Vector3d(5.9, 0.15, 1.2), 9});
+  const Intrinsics k = test::test_camera(320, 240);
+  vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
+  const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> nz(0.0, 1.0);
+  std::vector<double> errors;
+  for (int trial = 0; trial < 6; ++trial) {
+    const Eigen::Isometry3d t_wa = test::camera_pose(4.8, 0.1 * trial - 0.25, deg2rad(3 * trial - 8), 1.2, deg2rad(2));
+    Eigen::Isometry3d t_ab = Eigen::Isometry3d::Identity();
+    t_ab.linear() = rotation_from_vector(Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * deg2rad(1.4));
+    t_ab.translation() = Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * 0.04;
+    const Eigen::Isometry3d t_wb = t_wa * t_ab;
+    const Motion truth = Motion::between(t_wa, t_wb);
+    const ImageF a = scene.render(k, t_wa), b = scene.render(k, t_wb);
+    TwoViewParams p;
+    p.prewarp = Prewarp::Homography;
+    const TwoViewFlows f = two_view_flows(a, b, k, p, flow, flow(a, b), flow(b, a));
+    const TwoViewEstimate e = estimate_two_view(f.forward, k, p, &f.backward);
+    EXPECT_TRUE(e.flags & kTwoViewPlanar) << "the view is meant to be nearly planar";
+    errors.push_back(rotation_error_deg(e.motion.rotation, truth.rotation));
+    const double dir = direction_error_deg(e.motion.translation, truth.translation);
+    std::printf("pair %d: rotation error %.4f deg, direction error %.2f deg\n", trial, errors.back(), dir);
+    EXPECT_LT(errors.back(), 0.05);
+    EXPECT_LT(dir, 1.0);
+  }
+}
+
+}  // namespace
