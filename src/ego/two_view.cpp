@@ -482,30 +482,73 @@ Prewarp parse_prewarp(const std::string& name) {
   throw InputError(fmt::format("unknown pre-warp '{}' (expected none, rotation or homography)", name));
 }
 
-ImageF warp_homography(const ImageF& b, const Eigen::Matrix3d& h, const ImageF& fill) {
+namespace {
+
+// The pre-warp's map of a pixel of A to a pixel of B (empty: behind the camera). Pinhole: the pixel
+// homography h itself. With lens distortion h is a homography of the undistorted rays, so the pixel is
+// undistorted, mapped by K^-1 h K and distorted again; a pinhole h on distorted pixels would leave the
+// difference of the two to the residual flow (tests/ego/test_two_view.cpp, DistortedLargeTurn...).
+class PrewarpMap {
+ public:
+  PrewarpMap(const Eigen::Matrix3d& h, const Intrinsics& k) : h_(h), cam_(k) {
+    if (!cam_.distorted()) return;
+    Eigen::Matrix3d km;
+    km << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1;
+    hn_ = km.inverse() * h * km;
+    // The distortion polynomial folds back far outside the image: rays beyond the widest one of the
+    // image's border (its corners and edge midpoints) are outside B.
+    for (const double u : {0.0, 0.5 * (k.width - 1), double(k.width - 1)})
+      for (const double v : {0.0, 0.5 * (k.height - 1), double(k.height - 1)})
+        if (const auto n = cam_.normalized(u, v)) max_r2_ = std::max(max_r2_, n->squaredNorm());
+  }
+  std::optional<Eigen::Vector2d> operator()(double x, double y) const {
+    if (!cam_.distorted()) {
+      const Eigen::Vector3d q = h_ * Eigen::Vector3d(x, y, 1.0);
+      if (!(q.z() > 0)) return std::nullopt;
+      return Eigen::Vector2d(q.x() / q.z(), q.y() / q.z());
+    }
+    const auto n = cam_.normalized(x, y);
+    if (!n) return std::nullopt;
+    const Eigen::Vector3d q = hn_ * n->homogeneous();
+    if (!(q.z() > 0)) return std::nullopt;
+    const Eigen::Vector2d nb = q.head<2>() / q.z();
+    if (nb.squaredNorm() > max_r2_) return std::nullopt;
+    return cam_.pixel(nb);
+  }
+
+ private:
+  Eigen::Matrix3d h_, hn_;
+  CameraModel cam_;
+  double max_r2_ = 0;
+};
+
+}  // namespace
+
+ImageF warp_homography(const ImageF& b, const Eigen::Matrix3d& h, const ImageF& fill, const Intrinsics& k) {
+  const PrewarpMap map(h, k);
   ImageF out(fill.width(), fill.height());
   for (int y = 0; y < out.height(); ++y)
     for (int x = 0; x < out.width(); ++x) {
-      const Eigen::Vector3d q = h * Eigen::Vector3d(x, y, 1.0);
-      const double bx = q.x() / q.z(), by = q.y() / q.z();
-      const bool inside = q.z() > 0 && bx >= 0 && by >= 0 && bx <= b.width() - 1 && by <= b.height() - 1;
-      out(x, y) = inside ? float(bilinear(b, bx, by)) : fill(x, y);
+      const auto q = map(x, y);
+      const bool inside = q && q->x() >= 0 && q->y() >= 0 && q->x() <= b.width() - 1 && q->y() <= b.height() - 1;
+      out(x, y) = inside ? float(bilinear(b, q->x(), q->y())) : fill(x, y);
     }
   return out;
 }
 
-FlowField compose_prewarp(const FlowField& residual, const Eigen::Matrix3d& h, int width_b, int height_b) {
+FlowField compose_prewarp(const FlowField& residual, const Eigen::Matrix3d& h, int width_b, int height_b,
+                          const Intrinsics& k) {
   constexpr float kUnknown = 1e10f;  // the .flo convention (flow_known)
+  const PrewarpMap map(h, k);
   FlowField out(residual.width(), residual.height(), kUnknown);
   for (int y = 0; y < out.height(); ++y)
     for (int x = 0; x < out.width(); ++x) {
       const float u = residual.u(x, y), v = residual.v(x, y);
       if (!flow_known(u, v)) continue;
-      const Eigen::Vector3d q = h * Eigen::Vector3d(x + u, y + v, 1.0);
-      const double bx = q.x() / q.z(), by = q.y() / q.z();
-      if (!(q.z() > 0) || bx < 0 || by < 0 || bx > width_b - 1 || by > height_b - 1) continue;
-      out.u(x, y) = float(bx - x);
-      out.v(x, y) = float(by - y);
+      const auto q = map(x + u, y + v);
+      if (!q || q->x() < 0 || q->y() < 0 || q->x() > width_b - 1 || q->y() > height_b - 1) continue;
+      out.u(x, y) = float(q->x() - x);
+      out.v(x, y) = float(q->y() - y);
     }
   return out;
 }
@@ -535,8 +578,8 @@ TwoViewFlows two_view_flows(const ImageF& a, const ImageF& b, const Intrinsics& 
     const Correspondences c = flow_correspondences(out.forward, k, p, &out.backward);
     const TwoViewEstimate e = estimate_two_view(c, 0.5 * (k.fx + k.fy), p);
     const Eigen::Matrix3d h = prewarp_homography(p.prewarp, e, c, k), hinv = h.inverse();
-    out.forward = compose_prewarp(flow(a, warp_homography(b, h, a)), h, b.width(), b.height());
-    out.backward = compose_prewarp(flow(b, warp_homography(a, hinv, b)), hinv, a.width(), a.height());
+    out.forward = compose_prewarp(flow(a, warp_homography(b, h, a, k)), h, b.width(), b.height(), k);
+    out.backward = compose_prewarp(flow(b, warp_homography(a, hinv, b, k)), hinv, a.width(), a.height(), k);
     out.homography = h;
     out.flow_runs += 2;
   }

@@ -374,3 +374,171 @@ TEST_F(TwoViewPrewarpFlow, NearlyPlanarViewThroughTheHomographyPrewarp) {
 }
 
 }  // namespace
+namespace {
+
+// The TUM fr1 lens (docs/egomotion.md: the fr1/desk intrinsics, strong radial distortion) at 320 x 240.
+Intrinsics fr1_camera_320() {
+  Intrinsics k;
+  k.width = 640, k.height = 480;
+  k.fx = 517.3, k.fy = 516.5, k.cx = 318.6, k.cy = 255.3;
+  k = k.scaled(320, 240);
+  k.distortion = {0.2624, -0.9531, -0.0054, 0.0026, 1.1633};
+  return k;
+}
+
+// The image a distorted camera `k` sees, from the pinhole render of the same K: each pixel's undistorted
+// ray, looked up (bilinearly) in the pinhole image.
+ImageF distort_render(const ImageF& pinhole, const Intrinsics& k) {
+  const CameraModel cam(k);
+  ImageF out(pinhole.width(), pinhole.height());
+  for (int y = 0; y < out.height(); ++y)
+    for (int x = 0; x < out.width(); ++x) {
+      const Eigen::Vector2d n = *cam.normalized(x, y);
+      const double px = std::clamp(k.fx * n.x() + k.cx, 0.0, pinhole.width() - 1.001);
+      const double py = std::clamp(k.fy * n.y() + k.cy, 0.0, pinhole.height() - 1.001);
+      const int x0 = int(px), y0 = int(py);
+      const double fx = px - x0, fy = py - y0;
+      out(x, y) = float((1 - fy) * ((1 - fx) * pinhole(x0, y0) + fx * pinhole(x0 + 1, y0)) +
+                        fy * ((1 - fx) * pinhole(x0, y0 + 1) + fx * pinhole(x0 + 1, y0 + 1)));
+    }
+  return out;
+}
+
+struct DistortedPair {
+  Intrinsics k, pinhole;
+  ImageF a, b;
+  Motion truth;
+};
+
+DistortedPair distorted_turn_pair(const Eigen::Vector3d& turn_deg, double forward) {
+  DistortedPair p;
+  p.k = fr1_camera_320();
+  p.pinhole = p.k;
+  p.pinhole.distortion = {};
+  const test::SyntheticScene scene;
+  const Eigen::Isometry3d t_wa = test::camera_pose(1.0, 0.3, deg2rad(5), 1.0, deg2rad(5));
+  Eigen::Isometry3d t_ab = Eigen::Isometry3d::Identity();
+  t_ab.linear() = rotation_from_vector(Eigen::Vector3d(deg2rad(turn_deg.y()), deg2rad(turn_deg.x()), deg2rad(turn_deg.z())));
+  t_ab.translation() = Eigen::Vector3d(0, 0, forward);
+  const Eigen::Isometry3d t_wb = t_wa * t_ab;
+  p.a = distort_render(scene.render(p.pinhole, t_wa), p.k);
+  p.b = distort_render(scene.render(p.pinhole, t_wb), p.k);
+  p.truth = Motion::between(t_wa, t_wb);
+  return p;
+}
+
+// Mean absolute grey difference of A and B warped by h (with the lens `k` or, default, the pinhole map)
+// where the map lands inside B.
+double warp_residual(const ImageF& a, const ImageF& b, const Eigen::Matrix3d& h, const Intrinsics& k = {}) {
+  const ImageF warped = warp_homography(b, h, a, k);
+  const FlowField inside = compose_prewarp(FlowField(a.width(), a.height(), 0.0f), h, b.width(), b.height(), k);
+  double sum = 0;
+  int used = 0;
+  for (int y = 0; y < a.height(); ++y)
+    for (int x = 0; x < a.width(); ++x)
+      if (flow_known(inside.u(x, y), inside.v(x, y))) sum += std::abs(warped(x, y) - a(x, y)), ++used;
+  EXPECT_GT(used, a.width() * a.height() / 2);
+  return sum / std::max(used, 1);
+}
+
+// With lens distortion the pre-warp of a rotation must go through the lens model: B warped by the true
+// rotation's map (undistort, K R^T K^-1, distort) is A up to resampling, while the same homography on
+// the distorted pixels (the pinhole map) leaves a residual many times larger.
+TEST(TwoViewPrewarp, DistortedRotationPrewarpGoesThroughTheLensModel) {
+  const DistortedPair p = distorted_turn_pair({10, -3, 2}, 0.0);
+  TwoViewEstimate e;
+  e.motion = p.truth;
+  const Eigen::Matrix3d h = prewarp_homography(Prewarp::Rotation, e, {}, p.k);
+  const double lens = warp_residual(p.a, p.b, h, p.k), pinhole = warp_residual(p.a, p.b, h);
+  std::printf("mean |B' - A|: through the lens model %.2f, pinhole map %.2f grey levels\n", lens, pinhole);
+  EXPECT_LT(lens, 2.0);
+  EXPECT_GT(pinhole, 3 * lens);
+  // The composed flow of a zero residual lands where the lens model puts the rotated ray.
+  const FlowField composed = compose_prewarp(FlowField(320, 240, 0.0f), h, 320, 240, p.k);
+  const CameraModel cam(p.k);
+  const Eigen::Matrix3d r_ba = p.truth.rotation_matrix().transpose();
+  double worst = 0;
+  int known = 0;
+  for (int y = 0; y < 240; y += 7)
+    for (int x = 0; x < 320; x += 7) {
+      if (!flow_known(composed.u(x, y), composed.v(x, y))) continue;
+      const Eigen::Vector3d ray = r_ba * cam.normalized(x, y)->homogeneous();
+      const Eigen::Vector2d q = cam.pixel(ray.head<2>() / ray.z());
+      worst = std::max(worst, (q - Eigen::Vector2d(x + composed.u(x, y), y + composed.v(x, y))).norm());
+      ++known;
+    }
+  EXPECT_GT(known, 46 * 35 / 2);
+  EXPECT_LT(worst, 1e-3);
+}
+
+// The large turn of LargeTurnIsRecoveredThroughThePrewarp seen through the fr1 lens. The pre-warp
+// through the lens model recovers it as on the pinhole camera; the pinhole map on the distorted pixels
+// (the pre-warp before it went through the lens model) leaves the lens's share of the motion to TV-L1.
+TEST_F(TwoViewPrewarpFlow, DistortedLargeTurnThroughThePrewarp) {
+  const DistortedPair p = distorted_turn_pair({10, 3, 2}, 0.15);
+  vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
+  const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
+  TwoViewParams tp;
+  const FlowField forward = flow(p.a, p.b), backward = flow(p.b, p.a);
+  const Correspondences plain_c = flow_correspondences(forward, p.k, tp, &backward);
+  const TwoViewEstimate plain = estimate_two_view(plain_c, p.k.fx, tp);
+  std::printf("plain: %zu points, rotation error %.4f deg\n", plain_c.size(),
+              rotation_error_deg(plain.motion.rotation, p.truth.rotation));
+  for (const Prewarp kind : {Prewarp::Rotation, Prewarp::Homography}) {
+    tp.prewarp = kind;
+    const TwoViewFlows f = two_view_flows(p.a, p.b, p.k, tp, flow, forward, backward);
+    const Correspondences c = flow_correspondences(f.forward, p.k, tp, &f.backward);
+    const TwoViewEstimate e = estimate_two_view(c, p.k.fx, tp);
+    const double err = rotation_error_deg(e.motion.rotation, p.truth.rotation);
+    // The same first estimate's homography as a pinhole map on the distorted pixels.
+    const Eigen::Matrix3d h = f.homography, hinv = h.inverse();
+    const FlowField fw = compose_prewarp(flow(p.a, warp_homography(p.b, h, p.a)), h, 320, 240);
+    const FlowField bw = compose_prewarp(flow(p.b, warp_homography(p.a, hinv, p.b)), hinv, 320, 240);
+    const Correspondences pc = flow_correspondences(fw, p.k, tp, &bw);
+    const TwoViewEstimate pe = estimate_two_view(pc, p.k.fx, tp);
+    const double pinhole_err = rotation_error_deg(pe.motion.rotation, p.truth.rotation);
+    std::printf("pre-warp %d: through the lens %zu points, %.4f deg; pinhole map %zu points, %.4f deg\n", int(kind),
+                c.size(), err, pc.size(), pinhole_err);
+    EXPECT_GT(c.size(), 5 * plain_c.size());
+    EXPECT_LT(err, 0.1);
+  }
+}
+
+// NearlyPlanarViewThroughTheHomographyPrewarp seen through the fr1 lens (the fr1/desk geometry with its
+// distortion): the plain flow, the pre-warp through the lens model and the pinhole map on the distorted
+// pixels, on the same six pairs.
+TEST_F(TwoViewPrewarpFlow, DistortedNearlyPlanarViewThroughTheHomographyPrewarp) {
+  test::SyntheticScene scene;
+  scene.boxes.push_back({Eigen::Vector3d(5.7, -0.15, 0.9), Eigen::Vector3d(5.9, 0.15, 1.2), 9});
+  const Intrinsics k = fr1_camera_320();
+  Intrinsics pinhole = k;
+  pinhole.distortion = {};
+  vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
+  const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> nz(0.0, 1.0);
+  for (int trial = 0; trial < 6; ++trial) {
+    const Eigen::Isometry3d t_wa = test::camera_pose(4.8, 0.1 * trial - 0.25, deg2rad(3 * trial - 8), 1.2, deg2rad(2));
+    Eigen::Isometry3d t_ab = Eigen::Isometry3d::Identity();
+    t_ab.linear() = rotation_from_vector(Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * deg2rad(1.4));
+    t_ab.translation() = Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * 0.04;
+    const Eigen::Isometry3d t_wb = t_wa * t_ab;
+    const Motion truth = Motion::between(t_wa, t_wb);
+    const ImageF a = distort_render(scene.render(pinhole, t_wa), k), b = distort_render(scene.render(pinhole, t_wb), k);
+    TwoViewParams p;
+    const FlowField forward = flow(a, b), backward = flow(b, a);
+    const double plain = rotation_error_deg(estimate_two_view(forward, k, p, &backward).motion.rotation, truth.rotation);
+    p.prewarp = Prewarp::Homography;
+    const TwoViewFlows f = two_view_flows(a, b, k, p, flow, forward, backward);
+    const double lens = rotation_error_deg(estimate_two_view(f.forward, k, p, &f.backward).motion.rotation, truth.rotation);
+    const Eigen::Matrix3d h = f.homography, hinv = h.inverse();
+    const FlowField fw = compose_prewarp(flow(a, warp_homography(b, h, a)), h, 320, 240);
+    const FlowField bw = compose_prewarp(flow(b, warp_homography(a, hinv, b)), hinv, 320, 240);
+    const double pinhole_map = rotation_error_deg(estimate_two_view(fw, k, p, &bw).motion.rotation, truth.rotation);
+    std::printf("pair %d: rotation error plain %.4f, pre-warp through the lens %.4f, pinhole map %.4f deg\n", trial,
+                plain, lens, pinhole_map);
+    EXPECT_LT(lens, 0.05);
+  }
+}
+
+}  // namespace

@@ -112,16 +112,18 @@ double sampson_error(const Eigen::Vector2d& a, const Eigen::Vector2d& b, const M
 Motion retract_two_view(const Motion& m, const Eigen::Matrix<double, 5, 1>& step);
 Eigen::MatrixXd sampson_jacobian(const Correspondences& c, const Motion& m);
 
-// The pre-warp (two_view_flows). `h` maps pixels of A to pixels of B (homogeneous, h x ~ x_B).
+// The pre-warp (two_view_flows). `h` maps pixels of A to pixels of B (homogeneous, h x ~ x_B) of the
+// pinhole camera K; with a distorted `k` (same K) it maps the undistorted rays, so the pixel map is
+// undistort, K^-1 h K, distort (the default `k`: no distortion, h on the pixels themselves).
 // warp_homography: B resampled at h x (bilinear); where h x is outside B the pixel of `fill` (A, the same
 // size) is taken, so the warped image has no artificial edge for the flow to lock on to.
-ImageF warp_homography(const ImageF& b, const Eigen::Matrix3d& h, const ImageF& fill);
+ImageF warp_homography(const ImageF& b, const Eigen::Matrix3d& h, const ImageF& fill, const Intrinsics& k = {});
 // The flow A -> B of a flow A -> B' with B'(x) = B(h x): x -> h (x + f'(x)), unknown where f' is unknown
 // or its end lands outside B (so the fill of warp_homography gives no correspondence).
-FlowField compose_prewarp(const FlowField& residual, const Eigen::Matrix3d& h, int width_b, int height_b);
-// The pre-warp homography of an estimate: rotation, the infinite homography K R_AB^T K^-1 (pinhole K:
-// the residual flow takes up what lens distortion adds); homography, the robust fit to `c` (normalised,
-// x_B ~ H x_A) carried to pixels. The identity when there is nothing to fit.
+FlowField compose_prewarp(const FlowField& residual, const Eigen::Matrix3d& h, int width_b, int height_b,
+                          const Intrinsics& k = {});
+// The pre-warp homography of an estimate: rotation, the infinite homography K R_AB^T K^-1; homography,
+// the robust fit to `c` (normalised, x_B ~ H x_A) carried to pixels. The identity when there is nothing to fit.
 Eigen::Matrix3d prewarp_homography(Prewarp kind, const TwoViewEstimate& e, const Correspondences& c,
                                    const Intrinsics& k);
 
