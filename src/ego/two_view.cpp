@@ -487,7 +487,8 @@ namespace {
 // The pre-warp's map of a pixel of A to a pixel of B (empty: behind the camera). Pinhole: the pixel
 // homography h itself. With lens distortion h is a homography of the undistorted rays, so the pixel is
 // undistorted, mapped by K^-1 h K and distorted again; a pinhole h on distorted pixels would leave the
-// difference of the two to the residual flow (tests/ego/test_two_view.cpp, DistortedLargeTurn...).
+// difference of the two to the residual flow (DistortedRotationPrewarpGoesThroughTheLensModel in
+// tests/ego/test_two_view.cpp).
 class PrewarpMap {
  public:
   PrewarpMap(const Eigen::Matrix3d& h, const Intrinsics& k) : h_(h), cam_(k) {

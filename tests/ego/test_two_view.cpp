@@ -471,9 +471,12 @@ TEST(TwoViewPrewarp, DistortedRotationPrewarpGoesThroughTheLensModel) {
   EXPECT_LT(worst, 1e-3);
 }
 
-// The large turn of LargeTurnIsRecoveredThroughThePrewarp seen through the fr1 lens. The pre-warp
-// through the lens model recovers it as on the pinhole camera; the pinhole map on the distorted pixels
-// (the pre-warp before it went through the lens model) leaves the lens's share of the motion to TV-L1.
+// A large turn (10 degrees of yaw, 3 of pitch, 2 of roll, 0.15 m) seen through the fr1 lens: the pre-warp
+// through the lens model recovers it as on the pinhole camera (plain 573 points and 0.22 degrees, either
+// pre-warp about 3200 points and 0.02 degrees). The pinhole map on the distorted pixels (the pre-warp
+// before it went through the lens model) is printed beside it: it does as well, because the composition
+// is exact for whatever map warped B and TV-L1 follows the lens's share of the motion
+// (docs/egomotion.md, "Pre-warp: what it changes").
 TEST_F(TwoViewPrewarpFlow, DistortedLargeTurnThroughThePrewarp) {
   const DistortedPair p = distorted_turn_pair({10, 3, 2}, 0.15);
   vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
@@ -505,8 +508,9 @@ TEST_F(TwoViewPrewarpFlow, DistortedLargeTurnThroughThePrewarp) {
 }
 
 // NearlyPlanarViewThroughTheHomographyPrewarp seen through the fr1 lens (the fr1/desk geometry with its
-// distortion): the plain flow, the pre-warp through the lens model and the pinhole map on the distorted
-// pixels, on the same six pairs.
+// distortion): the plain flow (0.008-0.018 degrees), the pre-warp through the lens model (0.002-0.025) and
+// the pinhole map on the distorted pixels (0.003-0.022), on the same six pairs. Neither map reproduces the
+// real pair's loss with the pre-warp, so the lens is not its cause.
 TEST_F(TwoViewPrewarpFlow, DistortedNearlyPlanarViewThroughTheHomographyPrewarp) {
   test::SyntheticScene scene;
   scene.boxes.push_back({Eigen::Vector3d(5.7, -0.15, 0.9), Eigen::Vector3d(5.9, 0.15, 1.2), 9});
