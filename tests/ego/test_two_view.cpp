@@ -546,3 +546,83 @@ TEST_F(TwoViewPrewarpFlow, DistortedNearlyPlanarViewThroughTheHomographyPrewarp)
 }
 
 }  // namespace
+namespace {
+
+// A frame of the distorted camera `k` ray-cast directly (2 x 2 samples a pixel), each row exposed at its
+// own time: a rolling shutter whose readout takes `readout` of the frame interval, at the constant
+// velocity of `t_step` a frame, from time `t0` (0 is A, 1 is B) on.
+ImageF rolling_render(const test::SyntheticScene& scene, const Intrinsics& k, const Eigen::Isometry3d& t_w0,
+                      const Eigen::Isometry3d& t_step, double t0, double readout) {
+  const CameraModel cam(k);
+  const Eigen::Vector3d w = rotation_vector(t_step.linear()), v = t_step.translation();
+  ImageF img(k.width, k.height);
+  for (int y = 0; y < k.height; ++y) {
+    const double s = t0 + readout * y / k.height;
+    Eigen::Isometry3d d = Eigen::Isometry3d::Identity();
+    d.linear() = rotation_from_vector(s * w);
+    d.translation() = s * v;
+    const Eigen::Isometry3d t_wc = t_w0 * d;
+    for (int x = 0; x < k.width; ++x) {
+      double sum = 0;
+      for (int sy = 0; sy < 2; ++sy)
+        for (int sx = 0; sx < 2; ++sx) {
+          const auto n = cam.normalized(x + 0.5 * sx - 0.25, y + 0.5 * sy - 0.25);
+          const Eigen::Vector3d dir = t_wc.linear() * n->homogeneous();
+          const auto hit = scene.cast(t_wc.translation(), dir, false);
+          if (hit) sum += scene.texture(hit->second, t_wc.translation() + hit->first * dir);
+        }
+      img(x, y) = float(sum / 4);
+    }
+  }
+  return img;
+}
+
+// The nearly planar views through the fr1 lens, ray-cast, with a global shutter and with a rolling
+// shutter reading out over 0.7 of the frame interval. The plain flow stays under 0.06 degrees on all
+// twelve pairs; so does the homography pre-warp, except on two global-shutter pairs where it takes
+// the planar ambiguity's other solution (about 1.1 degrees, 35-40 degrees of direction, at the same
+// Sampson scale): the fr1/desk pair's symptom. The pinhole map on the distorted pixels flips on one of
+// the two (and on one rolling-shutter pair), so it is the planar ambiguity, not the lens. Those estimates
+// carry the planar flag (docs/egomotion.md, "Pre-warp: what it changes").
+TEST_F(TwoViewPrewarpFlow, DistortedNearlyPlanarViewWithARollingShutter) {
+  test::SyntheticScene scene;
+  scene.boxes.push_back({Eigen::Vector3d(5.7, -0.15, 0.9), Eigen::Vector3d(5.9, 0.15, 1.2), 9});
+  const Intrinsics k = fr1_camera_320();
+  vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
+  const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
+  int flipped = 0;
+  for (const double readout : {0.0, 0.7}) {
+    std::mt19937_64 rng(5);
+    std::normal_distribution<double> nz(0.0, 1.0);
+    for (int trial = 0; trial < 6; ++trial) {
+      const Eigen::Isometry3d t_wa = test::camera_pose(4.8, 0.1 * trial - 0.25, deg2rad(3 * trial - 8), 1.2, deg2rad(2));
+      Eigen::Isometry3d t_ab = Eigen::Isometry3d::Identity();
+      t_ab.linear() = rotation_from_vector(Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * deg2rad(1.4));
+      t_ab.translation() = Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * 0.04;
+      // At constant velocity row y of A and row y of B are one step apart: the truth is the step.
+      const Motion truth = Motion::from_pose(t_ab);
+      const ImageF a = rolling_render(scene, k, t_wa, t_ab, 0.0, readout);
+      const ImageF b = rolling_render(scene, k, t_wa, t_ab, 1.0, readout);
+      TwoViewParams p;
+      const FlowField forward = flow(a, b), backward = flow(b, a);
+      const TwoViewEstimate plain = estimate_two_view(forward, k, p, &backward);
+      p.prewarp = Prewarp::Homography;
+      const TwoViewFlows f = two_view_flows(a, b, k, p, flow, forward, backward);
+      const TwoViewEstimate warped = estimate_two_view(f.forward, k, p, &f.backward);
+      const double plain_err = rotation_error_deg(plain.motion.rotation, truth.rotation);
+      const double warped_err = rotation_error_deg(warped.motion.rotation, truth.rotation);
+      std::printf("readout %.1f, pair %d: rotation error plain %.4f, pre-warp %.4f deg (direction %.2f, %.2f)\n",
+                  readout, trial, plain_err, warped_err, direction_error_deg(plain.motion.translation, truth.translation),
+                  direction_error_deg(warped.motion.translation, truth.translation));
+      EXPECT_LT(plain_err, 0.1);
+      if (warped_err > 0.1) {
+        ++flipped;
+        EXPECT_TRUE(warped.flags & kTwoViewPlanar) << "a wrong pre-warped estimate on a planar view carries the flag";
+        EXPECT_LT(warped_err, 2.0) << "the planar ambiguity's other solution, not a failure of the flow";
+      }
+    }
+  }
+  EXPECT_LE(flipped, 3);
+}
+
+}  // namespace
