@@ -9,12 +9,14 @@
 #include <random>
 
 #include <Eigen/Cholesky>
+#include <fmt/core.h>
 #include <Eigen/Geometry>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/features2d.hpp>
 
+#include "mrnav/core/error.hpp"
 #include "mrnav/core/log.hpp"
 #include "mrnav/core/stats.hpp"
 #include "mrnav/ego/camera_model.hpp"
@@ -471,6 +473,118 @@ TwoViewEstimate estimate_two_view(const Correspondences& c, double focal, const 
     }
   }
   return est;
+}
+
+Prewarp parse_prewarp(const std::string& name) {
+  if (name == "none") return Prewarp::None;
+  if (name == "rotation") return Prewarp::Rotation;
+  if (name == "homography") return Prewarp::Homography;
+  throw InputError(fmt::format("unknown pre-warp '{}' (expected none, rotation or homography)", name));
+}
+
+namespace {
+
+// The pre-warp's map of a pixel of A to a pixel of B (empty: behind the camera). Pinhole: the pixel
+// homography h itself. With lens distortion h is a homography of the undistorted rays, so the pixel is
+// undistorted, mapped by K^-1 h K and distorted again; a pinhole h on distorted pixels would leave the
+// difference of the two to the residual flow (DistortedRotationPrewarpGoesThroughTheLensModel in
+// tests/ego/test_two_view.cpp).
+class PrewarpMap {
+ public:
+  PrewarpMap(const Eigen::Matrix3d& h, const Intrinsics& k) : h_(h), cam_(k) {
+    if (!cam_.distorted()) return;
+    Eigen::Matrix3d km;
+    km << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1;
+    hn_ = km.inverse() * h * km;
+    // The distortion polynomial folds back far outside the image: rays beyond the widest one of the
+    // image's border (its corners and edge midpoints) are outside B.
+    for (const double u : {0.0, 0.5 * (k.width - 1), double(k.width - 1)})
+      for (const double v : {0.0, 0.5 * (k.height - 1), double(k.height - 1)})
+        if (const auto n = cam_.normalized(u, v)) max_r2_ = std::max(max_r2_, n->squaredNorm());
+  }
+  std::optional<Eigen::Vector2d> operator()(double x, double y) const {
+    if (!cam_.distorted()) {
+      const Eigen::Vector3d q = h_ * Eigen::Vector3d(x, y, 1.0);
+      if (!(q.z() > 0)) return std::nullopt;
+      return Eigen::Vector2d(q.x() / q.z(), q.y() / q.z());
+    }
+    const auto n = cam_.normalized(x, y);
+    if (!n) return std::nullopt;
+    const Eigen::Vector3d q = hn_ * n->homogeneous();
+    if (!(q.z() > 0)) return std::nullopt;
+    const Eigen::Vector2d nb = q.head<2>() / q.z();
+    if (nb.squaredNorm() > max_r2_) return std::nullopt;
+    return cam_.pixel(nb);
+  }
+
+ private:
+  Eigen::Matrix3d h_, hn_;
+  CameraModel cam_;
+  double max_r2_ = 0;
+};
+
+}  // namespace
+
+ImageF warp_homography(const ImageF& b, const Eigen::Matrix3d& h, const ImageF& fill, const Intrinsics& k) {
+  const PrewarpMap map(h, k);
+  ImageF out(fill.width(), fill.height());
+  for (int y = 0; y < out.height(); ++y)
+    for (int x = 0; x < out.width(); ++x) {
+      const auto q = map(x, y);
+      const bool inside = q && q->x() >= 0 && q->y() >= 0 && q->x() <= b.width() - 1 && q->y() <= b.height() - 1;
+      out(x, y) = inside ? float(bilinear(b, q->x(), q->y())) : fill(x, y);
+    }
+  return out;
+}
+
+FlowField compose_prewarp(const FlowField& residual, const Eigen::Matrix3d& h, int width_b, int height_b,
+                          const Intrinsics& k) {
+  constexpr float kUnknown = 1e10f;  // the .flo convention (flow_known)
+  const PrewarpMap map(h, k);
+  FlowField out(residual.width(), residual.height(), kUnknown);
+  for (int y = 0; y < out.height(); ++y)
+    for (int x = 0; x < out.width(); ++x) {
+      const float u = residual.u(x, y), v = residual.v(x, y);
+      if (!flow_known(u, v)) continue;
+      const auto q = map(x + u, y + v);
+      if (!q || q->x() < 0 || q->y() < 0 || q->x() > width_b - 1 || q->y() > height_b - 1) continue;
+      out.u(x, y) = float(q->x() - x);
+      out.v(x, y) = float(q->y() - y);
+    }
+  return out;
+}
+
+Eigen::Matrix3d prewarp_homography(Prewarp kind, const TwoViewEstimate& e, const Correspondences& c,
+                                   const Intrinsics& k) {
+  Eigen::Matrix3d km;
+  km << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1;
+  Eigen::Matrix3d hn = Eigen::Matrix3d::Identity();  // normalised A -> normalised B
+  if (kind == Prewarp::Rotation && e.ok()) hn = e.motion.rotation_matrix().transpose();
+  if (kind == Prewarp::Homography && c.size() >= 8) {
+    std::vector<size_t> idx(c.size());
+    std::iota(idx.begin(), idx.end(), size_t{0});
+    cv::setRNGSeed(1);
+    const cv::Mat hm = cv::findHomography(to_cv(c.a, idx), to_cv(c.b, idx), cv::RANSAC, 1.0 / (0.5 * (k.fx + k.fy)));
+    if (hm.rows == 3 && hm.cols == 3) cv::cv2eigen(hm, hn);
+  }
+  if (!hn.allFinite()) hn.setIdentity();
+  return km * hn * km.inverse();
+}
+
+TwoViewFlows two_view_flows(const ImageF& a, const ImageF& b, const Intrinsics& k, const TwoViewParams& p,
+                            const FlowFunction& flow, FlowField forward, FlowField backward) {
+  TwoViewFlows out{std::move(forward), std::move(backward)};
+  if (p.prewarp == Prewarp::None) return out;
+  for (int pass = 0; pass < p.prewarp_passes; ++pass) {
+    const Correspondences c = flow_correspondences(out.forward, k, p, &out.backward);
+    const TwoViewEstimate e = estimate_two_view(c, 0.5 * (k.fx + k.fy), p);
+    const Eigen::Matrix3d h = prewarp_homography(p.prewarp, e, c, k), hinv = h.inverse();
+    out.forward = compose_prewarp(flow(a, warp_homography(b, h, a, k)), h, b.width(), b.height(), k);
+    out.backward = compose_prewarp(flow(b, warp_homography(a, hinv, b, k)), hinv, a.width(), a.height(), k);
+    out.homography = h;
+    out.flow_runs += 2;
+  }
+  return out;
 }
 
 OrbTwoView orb_two_view(const ImageU8& a, const ImageU8& b, const Intrinsics& k, int n_features,
