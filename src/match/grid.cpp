@@ -147,15 +147,30 @@ void GridBuilder::compute_visibility(OccupancyGrid& grid) const {
       // The band [z_min, z_max] at this range must meet the vertical field of view.
       if (std::atan2(params_.z_max - h, rng) < e_bottom_ || std::atan2(params_.z_min - h, rng) > e_top_) continue;
       const int i = std::clamp(bin_of(b), 0, bins - 1);
+      if (params_.free_needs_depth && std::isinf(nearest[size_t(i)])) continue;
       if (rng <= nearest[size_t(i)] + half_diag) grid.seen(ix, iy) = 1;
     }
 }
 
-Expected<OccupancyGrid> GridBuilder::from_depth(const ImageF& depth) const {
+Expected<OccupancyGrid> GridBuilder::from_depth(const ImageF& depth) const { return build(depth, nullptr); }
+
+Expected<OccupancyGrid> GridBuilder::from_depth_with_spread(const ImageF& depth, const ImageF& depth_sigma) const {
+  if (!depth_sigma.same_size(depth))
+    return fail("grid: depth deviation image {}x{} does not match the depth's {}x{}", depth_sigma.width(),
+                depth_sigma.height(), depth.width(), depth.height());
+  return build(depth, &depth_sigma);
+}
+
+Expected<OccupancyGrid> GridBuilder::build(const ImageF& depth, const ImageF* depth_sigma) const {
   if (std::string e = check_depth(depth); !e.empty()) return fail(e);
   OccupancyGrid grid(geo_);
   const GridGeometry& g = grid.geo;
   Image<int32_t> count(g.nx, g.ny, 0);
+  ImageF spread_sum;
+  if (depth_sigma) {
+    spread_sum = ImageF(g.nx, g.ny, 0.0f);
+    grid.spread_origin = origin_.head<2>();
+  }
   const float r2 = float(params_.max_range * params_.max_range);
   for (size_t i = 0; i < depth.size(); ++i) {
     const float z = depth[i];
@@ -165,9 +180,17 @@ Expected<OccupancyGrid> GridBuilder::from_depth(const ImageF& depth) const {
     if (pz < params_.z_min || pz > params_.z_max) continue;
     if (p.x() * p.x() + p.y() * p.y() > r2) continue;
     const int ix = g.ix_of(p.x() + origin_.x()), iy = g.iy_of(p.y() + origin_.y());
-    if (g.contains(ix, iy)) ++count(ix, iy);
+    if (!g.contains(ix, iy)) continue;
+    ++count(ix, iy);
+    // A depth error dz moves the point by dz times the ray's floor component (the ray has camera z = 1).
+    if (depth_sigma) spread_sum(ix, iy) += std::max(0.0f, (*depth_sigma)[i]) * rays_[i].head<2>().norm();
   }
   for (size_t i = 0; i < count.size(); ++i) grid.occupied[i] = count[i] >= params_.min_points ? 1 : 0;
+  if (depth_sigma) {
+    grid.spread = ImageF(g.nx, g.ny, 0.0f);
+    for (size_t i = 0; i < count.size(); ++i)
+      if (grid.occupied[i]) grid.spread[i] = spread_sum[i] / float(count[i]);
+  }
   compute_visibility(grid);
   return grid;
 }

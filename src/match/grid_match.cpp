@@ -114,6 +114,7 @@ GridMatcher::GridMatcher(const OccupancyGrid& goal, const GridMatchParams& param
       if (!seen) v = std::max(v, unknown_);
       t0[size_t(y) * size_t(tw) + size_t(x)] = v;
     }
+  if (goal.spread.same_size(goal.occupied)) widen_along_rays(goal, t0);
   // Level h from h - 1: max over a shift of 2^(h-1) in x, then in y (beyond the table: unknown).
   std::vector<uint16_t> tmp(t0.size());
   for (int h = 1; h <= levels_; ++h) {
@@ -131,6 +132,33 @@ GridMatcher::GridMatcher(const OccupancyGrid& goal, const GridMatchParams& param
         dst[i] = std::max(tmp[i], y + s < th ? tmp[i + size_t(s) * size_t(tw)] : unknown_);
       }
   }
+}
+
+void GridMatcher::widen_along_rays(const OccupancyGrid& goal, std::vector<uint16_t>& t0) const {
+  // Each occupied goal cell with a spread s: the kernel exp(-a^2 / (2 (sigma^2 + s^2)) - c^2 / (2 sigma^2)),
+  // a along the ray from the goal's camera and c across it, out to kWidenSigmas of its long axis; the
+  // table keeps the largest value at each point, as the distance kernel does.
+  const double sigma = params_.sigma_m;
+  for (int iy = 0; iy < geo_.ny; ++iy)
+    for (int ix = 0; ix < geo_.nx; ++ix) {
+      const double s = std::min(double(goal.spread(ix, iy)), kMaxSpreadM);
+      if (!goal.occupied(ix, iy) || !(s > 0.0)) continue;
+      const Eigen::Vector2d c = geo_.centre(ix, iy), ray = c - goal.spread_origin;
+      if (ray.norm() <= 0.0) continue;
+      const Eigen::Vector2d u = ray.normalized();
+      const double along2 = 2.0 * (sigma * sigma + s * s), across2 = 2.0 * sigma * sigma;
+      const int r = int(std::ceil(kWidenSigmas * std::sqrt(0.5 * along2) / geo_.cell));
+      for (int dy = -r; dy <= r; ++dy)
+        for (int dx = -r; dx <= r; ++dx) {
+          const int x = ix + dx + pad_, y = iy + dy + pad_;
+          if (x < 0 || y < 0 || x >= stride_ || size_t(y) * size_t(stride_) >= t0.size()) continue;
+          const Eigen::Vector2d d(dx * geo_.cell, dy * geo_.cell);
+          const double a = d.dot(u), b = d.x() * u.y() - d.y() * u.x();
+          const auto v = uint16_t(std::lround(std::exp(-a * a / along2 - b * b / across2) * kGridScoreScale));
+          uint16_t& t = t0[size_t(y) * size_t(stride_) + size_t(x)];
+          t = std::max(t, v);
+        }
+    }
 }
 
 // The current points rotated by one candidate rotation, as table offsets at translation (0, 0).

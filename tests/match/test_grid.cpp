@@ -1,6 +1,7 @@
 // Occupancy grids from depth and the correlative grid matcher: the distance transform against brute
 // force, grids of rendered views with known geometry, branch and bound against brute force on every
 // case, and recovered poses against the rendered ground truth.
+#include <algorithm>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -79,6 +80,72 @@ TEST(Grid, WallAheadGivesHitsVisibilityAndUnknown) {
     }
   // The wall spans 2 * 2 m * tan(half fov) of width at 5 cm cells.
   EXPECT_NEAR(hits, 2 * 2.0 * std::tan(half_fov) / p.cell, 4);
+}
+
+// Free space only up to measured depth (GridParams::free_needs_depth): the wall 2 m ahead with the
+// depth of the image's right half missing. By default the missing half is seen free up to max_range;
+// with the option it is unknown, and the measured left half is still seen free up to the wall.
+TEST(Grid, FreeSpaceStopsAtMeasuredDepth) {
+  synth::World world;
+  world.boxes.push_back({2.1, -5, 2.3, 5, 0, 2.5});
+  const Intrinsics k = test_camera();
+  const CameraMount mount{.height = 0.4, .forward = 0.1, .tilt = 0.0};
+  ImageF depth = synth::render_depth(world, {}, mount, k);
+  for (int y = 0; y < k.height; ++y)
+    for (int x = k.width / 2; x < k.width; ++x) depth(x, y) = 0.0f;  // image right = robot right (y < 0)
+  GridParams p;
+  const OccupancyGrid everywhere = grid_from_depth(depth, k, mount, p);
+  p.free_needs_depth = true;
+  const OccupancyGrid measured = grid_from_depth(depth, k, mount, p);
+  ASSERT_TRUE(std::ranges::equal(measured.occupied.pixels(), everywhere.occupied.pixels()));
+  const GridGeometry& geo = measured.geo;
+  const double half_fov = std::atan((k.cx + 0.5) / k.fx);
+  int left_free = 0, right_free_default = 0;
+  for (int iy = 0; iy < geo.ny; ++iy)
+    for (int ix = 0; ix < geo.nx; ++ix) {
+      const Eigen::Vector2d c = geo.centre(ix, iy);
+      const double bearing = std::atan2(c.y(), c.x() - 0.1);
+      if (c.x() < 0.6 || c.x() > 2.0 || std::abs(bearing) > half_fov - 0.05) continue;
+      if (bearing > 0.05) {
+        EXPECT_EQ(measured.seen(ix, iy), 1) << "measured side " << c.transpose();
+        left_free += measured.seen(ix, iy);
+      } else if (bearing < -0.05) {
+        EXPECT_EQ(measured.seen(ix, iy), 0) << "no depth: unknown " << c.transpose();
+        right_free_default += everywhere.seen(ix, iy);
+      }
+    }
+  EXPECT_GT(left_free, 100);
+  EXPECT_GT(right_free_default, 100) << "the default marks the missing half free";
+  // Beyond the wall's range the default's missing half is free up to max_range; the option's is not.
+  EXPECT_EQ(everywhere.seen(geo.ix_of(3.0), geo.iy_of(-0.5)), 1);
+  EXPECT_EQ(measured.seen(geo.ix_of(3.0), geo.iy_of(-0.5)), 0);
+}
+
+// Each cell's spread (from_depth_with_spread): the mean of its points' depth deviation times the ray's
+// floor component, so it grows with the deviation; zero deviation, zero spread; from_depth has none.
+TEST(Grid, SpreadGrowsWithTheDepthDeviation) {
+  synth::World world;
+  world.boxes.push_back({3.1, -5, 3.3, 5, 0, 2.5});
+  const Intrinsics k = test_camera();
+  const CameraMount mount{.height = 0.4, .forward = 0.1, .tilt = 0.0};
+  const ImageF depth = synth::render_depth(world, {}, mount, k);
+  const GridBuilder b(k, mount, GridParams{});
+  EXPECT_TRUE(b.from_depth(depth)->spread.empty());
+  auto spread_at = [&](float sigma, int ix, int iy) {
+    const auto g = b.from_depth_with_spread(depth, ImageF(k.width, k.height, sigma));
+    EXPECT_TRUE(g.has_value());
+    EXPECT_TRUE(g->occupied(ix, iy));
+    EXPECT_NEAR(g->spread_origin.x(), 0.1, 1e-9);
+    return g->spread(ix, iy);
+  };
+  const GridGeometry geo = GridParams{}.geometry();
+  const int ix = geo.ix_of(3.1 + 1e-6), centre = geo.iy_of(0.0), side = geo.iy_of(1.5);
+  EXPECT_EQ(spread_at(0.0f, ix, centre), 0.0f);
+  // Straight ahead the ray's floor component is 1; 1.5 m to the side it is 1 / cos(bearing).
+  EXPECT_NEAR(spread_at(0.1f, ix, centre), 0.1, 0.002);
+  EXPECT_NEAR(spread_at(0.2f, ix, centre), 0.2, 0.004);
+  EXPECT_NEAR(spread_at(0.2f, ix, side), 0.2 * std::hypot(3.0, 1.5) / 3.0, 0.01);
+  EXPECT_FALSE(b.from_depth_with_spread(depth, ImageF(10, 10)).has_value());
 }
 
 // The free path ahead: the wall 2 m ahead of the robot (its near cell edge), nothing when the corridor
@@ -300,6 +367,37 @@ TEST(GridMatcher, ConfidenceIsLowAlongACorridor) {
   ASSERT_TRUE(a && b);
   EXPECT_LT(a->confidence, 0.05) << "corridor rival " << a->rival_score << " vs " << a->score;
   EXPECT_GT(b->confidence, 3 * a->confidence) << b->confidence << " vs " << a->confidence;
+}
+
+// A goal cell with a spread scores a current point displaced along its camera ray as the kernel
+// exp(-a^2 / (2 (sigma^2 + s^2))) says, and one displaced across the ray as without the spread.
+TEST(GridMatcher, SpreadWidensTheKernelAlongTheRayOnly) {
+  GridParams gp;
+  OccupancyGrid goal(gp.geometry());
+  const GridGeometry& geo = goal.geo;
+  const int gx = geo.ix_of(3.0), gy = geo.iy_of(0.0);
+  goal.occupied(gx, gy) = 1;
+  std::fill(goal.seen.pixels().begin(), goal.seen.pixels().end(), uint8_t{1});
+  const Eigen::Vector2d cell = geo.centre(gx, gy);
+  GridMatchParams mp;
+  mp.max_translation_m = 0.0, mp.max_rotation_deg = 0.0;  // the score at the identity: the table's value
+  auto score = [&](const OccupancyGrid& g, Eigen::Vector2d at) {
+    OccupancyGrid current(geo);
+    current.occupied(geo.ix_of(at.x()), geo.iy_of(at.y())) = 1;
+    const auto m = GridMatcher(g, mp).match(current);
+    EXPECT_TRUE(m.has_value());
+    return m ? m->score : -1.0;
+  };
+  OccupancyGrid spread = goal;
+  spread.spread = ImageF(geo.nx, geo.ny, 0.0f);
+  spread.spread(gx, gy) = 0.4f;
+  spread.spread_origin = {cell.x() - 3.0, cell.y()};  // the ray runs along x
+  const Eigen::Vector2d along = cell + Eigen::Vector2d(0.3, 0.0), across = cell + Eigen::Vector2d(0.0, 0.3);
+  const double sigma = mp.sigma_m, s = 0.4;
+  EXPECT_NEAR(score(spread, along), std::exp(-0.09 / (2 * (sigma * sigma + s * s))), 0.002);
+  EXPECT_LT(score(goal, along), 0.001);
+  EXPECT_NEAR(score(spread, across), score(goal, across), 0.001);
+  EXPECT_NEAR(score(spread, cell), 1.0, 1e-4);
 }
 
 TEST(GridMatcher, EmptyCurrentGridIsAnErrorNotAThrow) {

@@ -42,6 +42,10 @@ struct GridParams {
   double z_min = 0.05;     // height band above the floor, metres: points below z_min (floor) and
   double z_max = 1.8;      // above z_max (ceiling) are ignored
   int min_points = 2;      // depth pixels needed to call a cell occupied (depth-image input)
+  // Seen free only up to measured depth: a bearing with no occupied cell is unknown, not free up to
+  // max_range. For depth that misses much of the view (optic flow measures nothing where the scene has
+  // no texture or lies near the focus of expansion), where "no depth" does not mean "nothing there".
+  bool free_needs_depth = false;
 
   // Throws InputError naming the parameter and its range.
   void validate() const;
@@ -52,6 +56,12 @@ struct OccupancyGrid {
   GridGeometry geo;
   ImageU8 occupied;  // 1 occupied, 0 not
   ImageU8 seen;      // 1 inside the visibility mask (occupied or seen free), 0 unknown
+  // Per cell, how far its depth may lie along the ray from the camera (one standard deviation of the
+  // depth projected onto the floor, metres; 0 where unknown), and the camera's robot-frame position the
+  // rays start from. Empty unless built by from_depth_with_spread: a GridMatcher on this grid as its
+  // goal then widens each cell's kernel along its ray.
+  ImageF spread;
+  Eigen::Vector2d spread_origin = Eigen::Vector2d::Zero();
 
   OccupancyGrid() = default;
   explicit OccupancyGrid(const GridGeometry& g) : geo(g), occupied(g.nx, g.ny, 0), seen(g.nx, g.ny, 0) {}
@@ -86,11 +96,15 @@ class GridBuilder {
   GridBuilder(const Intrinsics& k, const CameraMount& mount, const GridParams& params);
 
   Expected<OccupancyGrid> from_depth(const ImageF& depth) const;
+  // The same with each pixel's depth standard deviation (metres, the depth's size; 0 = none): each
+  // occupied cell's spread is the mean over its points of that deviation projected onto the floor.
+  Expected<OccupancyGrid> from_depth_with_spread(const ImageF& depth, const ImageF& depth_sigma) const;
   Expected<OccupancyGrid> from_columns(std::span<const float> column_depth) const;
   Expected<std::vector<float>> column_depth(const ImageF& depth) const;
   // Recomputes grid.seen from grid.occupied: cells inside the horizontal field of view, within
   // max_range, where the vertical field of view covers the band, and not behind an occupied cell
-  // seen from the camera. The from_* calls end with it.
+  // seen from the camera (with free_needs_depth: and on a bearing that has one). The from_* calls end
+  // with it.
   void compute_visibility(OccupancyGrid& grid) const;
 
   const Intrinsics& intrinsics() const { return k_; }
@@ -99,6 +113,7 @@ class GridBuilder {
 
  private:
   std::string check_depth(const ImageF& depth) const;
+  Expected<OccupancyGrid> build(const ImageF& depth, const ImageF* depth_sigma) const;
   Intrinsics k_;
   CameraMount mount_;
   GridParams params_;

@@ -6,7 +6,8 @@
 // score  S(T) = sum over the current occupied cells p of  L(T p),  where L is a lookup table over the
 // goal grid: L = exp(-d^2 / (2 sigma^2)) with d the distance to the nearest goal-occupied cell, and
 // L = max(that, unknown_score) where the goal saw nothing (outside its visibility mask or its grid),
-// so that a point the goal could not have seen neither counts as a hit nor as a miss. Rotations step
+// so that a point the goal could not have seen neither counts as a hit nor as a miss. A goal grid with a
+// spread (OccupancyGrid::spread, optic-flow depth) widens each cell's kernel along its camera ray. Rotations step
 // by Olson's acos(1 - r^2 / (2 d_max^2)) (r the cell size, d_max the farthest current point) within
 // +-max_rotation; translations step by one cell within +-max_translation.
 //
@@ -109,6 +110,11 @@ class GridMatcher {
   };
   // The exact (or, with brute_force, exhaustive) search; lattice points inside `ex` are skipped.
   Peak search(const std::vector<Rotated>& rots, const Exclusion* ex, int64_t& evals) const;
+  // A goal grid with a spread (OccupancyGrid::spread): each occupied cell's kernel in the level-0 table
+  // widened along the ray from the goal's camera, so that far, uncertain depth matches loosely.
+  void widen_along_rays(const OccupancyGrid& goal, std::vector<uint16_t>& t0) const;
+  static constexpr double kMaxSpreadM = 1.0;  // a cell's spread counts up to this (the kernel's extent)
+  static constexpr double kWidenSigmas = 3.0;
   int64_t score(const Rotated& r, int level, int kx, int ky) const;
   // Bilinear table value (and its gradient per metre) at a goal-frame point.
   double sample(const Eigen::Vector2d& q, Eigen::Vector2d* grad) const;
