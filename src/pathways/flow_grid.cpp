@@ -58,9 +58,10 @@ ego::PipelineParams ego_params(const pipeline::DaemonConfig& c) {
   // one pixel of it, so a coarser map would leave far cells with a single vote.
   p.depth.lowres_factor = 1;
   p.depth.lowres_min_valid = 1;
-  // The egomotion's solves on the GPU: a keyframe's fit, subtraction and depth go into the frame's one
-  // command buffer (record()), read back after its fence (collect()).
-  p.gpu_solve = true;
+  // The flow fit's solves on the GPU: a keyframe's fit, subtraction and depth go into the frame's one
+  // command buffer (record()), read back after its fence (collect()). Two-view solves on the CPU, after
+  // the frame's fence, on the flow left on the device.
+  p.gpu_solve = p.method == ego::MotionMethod::Flow;
   return p;
 }
 
@@ -125,11 +126,15 @@ constexpr double kSigmas = 2.0;
 double min_baseline_m(const pipeline::DaemonConfig& c) { return std::max(0.01, 0.5 * c.ego.keyframe_m); }
 constexpr float kEdgeRel = 0.05f;
 
+// Beside each kept pixel's depth, its standard deviation from the fused inverse depth's variance:
+// z = 1 / rho, so sigma_z = sigma_rho / rho^2 (first order), 0 where no depth.
 void obstacle_depth(const ego::DepthState& state, const Intrinsics& k, const CameraMount& mount,
-                    const ego::Confident& confident, double band_lo, double band_hi, ImageF& scratch, ImageF& out) {
+                    const ego::Confident& confident, double band_lo, double band_hi, ImageF& scratch, ImageF& out,
+                    ImageF& sigma_out) {
   const int w = k.width, h = k.height;
   if (scratch.width() != w || scratch.height() != h) scratch = ImageF(w, h);
   if (out.width() != w || out.height() != h) out = ImageF(w, h);
+  if (sigma_out.width() != w || sigma_out.height() != h) sigma_out = ImageF(w, h);
   const Eigen::Isometry3d t = mount.robot_from_camera();
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
@@ -155,6 +160,8 @@ void obstacle_depth(const ego::DepthState& state, const Intrinsics& k, const Cam
           keep = keep && n > 0.0f && std::abs(n - z) <= kEdgeRel * z;
       }
       out(x, y) = keep ? z : 0.0f;
+      const Eigen::Vector4f& e = state[size_t(y) * w + x];
+      sigma_out(x, y) = keep ? std::sqrt(std::max(0.0f, e[1])) * z * z : 0.0f;
     }
   }
 }
@@ -174,6 +181,7 @@ struct FlowGridExtension::State {
   bool key = false;   // this frame is a keyframe (its record() ran the flow)
   // What record() recorded of the egomotion and depth stage for collect(): whether a pair, or the error.
   std::optional<gpu::Result<bool>> recorded;
+  std::optional<ego::PairExtras> pending;  // without the GPU solve: the pair collect() pushes
   bool last_metric = false;  // the recorded pair's scale from odometry, and its displacement
   double last_distance = 0;
   int64_t previous_t_ns = 0;  // the last keyframe's capture time
@@ -184,7 +192,7 @@ struct FlowGridExtension::State {
   pipeline::FrameStamp key_stamp, depth_stamp;
   std::optional<Pose2> key_pose, depth_pose, previous_pose;
   std::optional<Pose2> measured_pose;  // the camera pose where the depth was last measured (not only carried)
-  ImageF depth;                     // the last keyframe pair's outputs, handed out until the next
+  ImageF depth, depth_sigma;        // the last keyframe pair's outputs, handed out until the next
   std::vector<float> columns;
   bool warned = false;
   CameraMount mount;
@@ -240,6 +248,7 @@ void FlowGridExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& 
   s.key = is_keyframe(frame);
   s.pair = false;
   s.recorded.reset();
+  s.pending.reset();
   if (!s.key) return;  // collect() hands out the last keyframe pair's depth again
   // The flow stays on the device, and the egomotion and depth stage reads it in the same command buffer.
   s.pair = s.flow.record_frame(cmd, level0);  // marks "pyramid" (its own) and "flow"
@@ -269,7 +278,8 @@ void FlowGridExtension::record(gpu::CommandList& cmd, const pipeline::GpuFrame& 
   // The egomotion and depth stage records behind the flow: its GPU time is the frame's stages
   // ("egomotion", "rotational subtraction", ...), its recording part of the frame's "record", and its
   // read-back in collect() the profile's "ego+depth host".
-  s.recorded = s.pipe.record_pair(cmd, extras);
+  if (s.pipe.params().gpu_solve) s.recorded = s.pipe.record_pair(cmd, extras);
+  else s.pending = extras;
 }
 
 void FlowGridExtension::collect(const pipeline::GpuFrame& frame, pipeline::GpuOutput& out) {
@@ -294,14 +304,16 @@ void FlowGridExtension::collect(const pipeline::GpuFrame& frame, pipeline::GpuOu
   const int64_t t_finish = parts().begin();
   const gpu::Result<bool> recorded = s.recorded.value_or(gpu::Result<bool>{false});
   gpu::Result<std::optional<ego::PairResult>> r =
-      recorded ? gpu::Result<std::optional<ego::PairResult>>{*recorded ? std::optional{s.pipe.finish_pair()}
-                                                                        : std::nullopt}
-               : std::unexpected(recorded.error());
+      s.pending  ? s.pipe.push(*s.pending)
+      : recorded ? gpu::Result<std::optional<ego::PairResult>>{*recorded ? std::optional{s.pipe.finish_pair()}
+                                                                          : std::nullopt}
+                 : std::unexpected(recorded.error());
   const double push_ms = parts().enabled() ? ns_to_ms(monotonic_ns() - t_finish) : 0.0;
   if (!r) {
     if (!s.warned) spdlog::warn("flow-grid: the egomotion and depth stage failed: {}", r.error().what);
     s.warned = true;
     s.depth = ImageF();
+    s.depth_sigma = ImageF();
     s.columns.clear();
     s.depth_stamp = {};
     s.depth_pose.reset();
@@ -328,7 +340,7 @@ void FlowGridExtension::collect(const pipeline::GpuFrame& frame, pipeline::GpuOu
   }
   const ego::DepthOutputs o = s.pipe.depth().outputs();
   obstacle_depth(s.pipe.depth().fused_copy(), s.pipe.depth().intrinsics(), s.mount, s.pipe.depth().params().confident,
-                 s.band.z_min, s.band.z_max, s.scratch, s.depth);
+                 s.band.z_min, s.band.z_max, s.scratch, s.depth, s.depth_sigma);
   s.columns.resize(o.columns.size());
   for (size_t i = 0; i < o.columns.size(); ++i) {
     // GridBuilder's column convention: forward distance from the camera along the robot's x axis.
@@ -344,6 +356,7 @@ void FlowGridExtension::hand_out(pipeline::GpuOutput& out) const {
   const State& s = *impl_;
   FlowDepthOutput& o = out.output_of<FlowDepthOutput>();
   o.depth_m = s.depth;  // same size every time: the copy reuses the output's storage
+  o.depth_sigma_m = s.depth_sigma;
   o.intrinsics = s.pipe.depth().intrinsics();
   o.column_depth_m = s.columns;
   o.stamp = s.depth_stamp;

@@ -44,6 +44,7 @@ match::GridParams grid_params(const pipeline::DaemonConfig& c) {
   p.max_range = c.representation.range_m;
   p.z_min = c.representation.band_min_m;
   p.z_max = c.representation.band_max_m;
+  p.free_needs_depth = c.representation.free_needs_depth;
   return p;
 }
 
@@ -432,8 +433,12 @@ Goal goal_from_frames(const pipeline::DaemonConfig& config, const pipeline::GpuO
   if (const auto* fd = first.output<FlowDepthOutput>(); fd && !fd->depth_m.empty()) {
     // The optic-flow depth of the goal view: only where the robot drove up to the goal (the depth of a
     // standing camera is empty).
+    // With goal_depth_spread each cell carries its depth's spread: the matcher widens far, uncertain
+    // cells along their rays (docs/pathways/flow-grid.md, "In generated rooms").
     const match::GridBuilder b(fd->intrinsics, config.camera.mount, flow_grid_params(config));
-    auto grid = b.from_depth(fd->depth_m);
+    auto grid = config.for_pathway("flow-grid").representation.goal_depth_spread
+                    ? b.from_depth_with_spread(fd->depth_m, fd->depth_sigma_m)
+                    : b.from_depth(fd->depth_m);
     if (grid && grid->occupied_count() > 0) g.flow_grid = GoalGrid{std::move(*grid)};
     else spdlog::warn("goal: no optic-flow depth at the goal (drive up to it to record one): no flow-grid goal");
   }

@@ -215,6 +215,10 @@ void describe_pathway_sections(Visitor& v, DaemonConfig& c) {
   v({.key = "band_min_m", .field = &r.band_min_m, .range = {0, 3}, .unit = "m",
      .doc = "obstacle height band above the floor: bottom"});
   v({.key = "band_max_m", .field = &r.band_max_m, .range = {0, 3}, .unit = "m", .doc = "top; must be above `band_min_m`"});
+  v({.key = "free_needs_depth", .field = &r.free_needs_depth,
+     .doc = "seen free only up to measured depth: a bearing without depth is unknown, not free up to `range_m`"});
+  v({.key = "goal_depth_spread", .field = &r.goal_depth_spread,
+     .doc = "flow-grid: each goal cell's kernel widened along its ray by its depth's deviation (from the fused inverse depth)"});
   v({.key = "line_buckets", .field = &r.line_buckets, .range = {4, 16}, .doc = "Fast Line Finder orientation buckets"});
   v({.key = "line_min_length_px", .field = &r.line_min_length_px, .range = {2, 1000}, .unit = "px",
      .doc = "shortest line kept"});

@@ -47,6 +47,7 @@ vision::TvL1Params flow_params(const pipeline::DaemonConfig& config);
 // What the extension hands the grid matcher for one frame (GpuOutput::output<FlowDepthOutput>()).
 struct FlowDepthOutput final : pipeline::ExtensionOutput {
   ImageF depth_m;              // low-resolution metric depth from optic flow (0 = unknown)
+  ImageF depth_sigma_m;        // its standard deviation, metres (from the fused inverse depth's variance)
   Intrinsics intrinsics;       // of depth_m
   pipeline::FrameStamp stamp;    // the frame depth_m belongs to (an earlier one; id 0: none)
   double carried_turn_rad = 0.0;  // how far the camera turned since depth_m was last measured

@@ -121,6 +121,10 @@ struct DaemonConfig {
     double range_m = 10.0;
     double band_min_m = 0.05;
     double band_max_m = 1.5;
+    // Grid pathways: seen free only up to measured depth (match::GridParams::free_needs_depth), and
+    // (flow-grid) the goal grid's cells widened along their rays by their depth's deviation.
+    bool free_needs_depth = false;
+    bool goal_depth_spread = false;
     int line_buckets = 8;
     double line_min_length_px = 5.0;
     double line_min_gradient = 10.0;
