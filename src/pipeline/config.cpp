@@ -498,14 +498,18 @@ class PathwayValues final : public Visitor {
     const std::string key = path_ + "." + std::string(p.key);
     auto* d = std::get_if<double*>(&p.field);
     auto* i = std::get_if<int*>(&p.field);
+    auto* b = std::get_if<bool*>(&p.field);  // kept as 0 or 1
     if (out_ && table_ && table_->has(p.key)) {
-      (*out_)[key] = d ? table_->number(p.key, 0.0, p.range) / p.scale : double(table_->integer(p.key, 0, p.range));
+      (*out_)[key] = d   ? table_->number(p.key, 0.0, p.range) / p.scale
+                     : b ? double(table_->boolean(p.key, false))
+                         : double(table_->integer(p.key, 0, p.range));
     }
     if (in_) {
       const auto it = in_->find(key);
       if (it == in_->end()) return;
       if (d) **d = it->second * p.scale;
       if (i) **i = static_cast<int>(it->second);
+      if (b) **b = it->second != 0.0;
     }
   }
 

@@ -119,6 +119,11 @@ TEST(DaemonConfig, PathwayTablesOverrideTheirSectionForThatPathway) {
   EXPECT_DOUBLE_EQ(depth.matcher.min_confidence, 0.1);
   EXPECT_DOUBLE_EQ(flow.representation.band_min_m, 0.15);
   EXPECT_DOUBLE_EQ(depth.representation.band_min_m, 0.05);
+  // A boolean key in a pathway's table.
+  const auto f = parse_config("[representation.flow-grid]\nfree_needs_depth = true\n", "t.toml");
+  EXPECT_FALSE(f.representation.free_needs_depth);
+  EXPECT_TRUE(f.for_pathway("flow-grid").representation.free_needs_depth);
+  EXPECT_FALSE(f.for_pathway("depth-grid").representation.free_needs_depth);
   // search_s is its own key now (it was no_progress_s for every pathway but flow-grid).
   const auto s = parse_config("[controller]\nno_progress_s = 20\n", "t.toml");
   EXPECT_DOUBLE_EQ(s.controller.search_s, 30.0);
