@@ -338,25 +338,45 @@ TEST_F(TwoViewPrewarpFlow, LargeTurnIsRecoveredThroughThePrewarp) {
 }  // namespace
 namespace {
 
+// The nearly planar views below: the far wall of the synthetic room with a small box in front of it, and
+// six camera steps A -> B of 1.4 degrees of rotation and 4 cm of translation in random directions.
+test::SyntheticScene nearly_planar_scene() {
+  test::SyntheticScene scene;
+  scene.boxes.push_back({Eigen::Vector3d(5.7, -0.15, 0.9), Eigen::Vector3d(5.9, 0.15, 1.2), 9});
+  return scene;
+}
+struct PlanarStep {
+  Eigen::Isometry3d t_wa, t_ab;
+};
+std::vector<PlanarStep> nearly_planar_steps() {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> nz(0.0, 1.0);
+  std::vector<PlanarStep> steps;
+  for (int trial = 0; trial < 6; ++trial) {
+    PlanarStep st{test::camera_pose(4.8, 0.1 * trial - 0.25, deg2rad(3 * trial - 8), 1.2, deg2rad(2)),
+                  Eigen::Isometry3d::Identity()};
+    st.t_ab.linear() = rotation_from_vector(Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * deg2rad(1.4));
+    st.t_ab.translation() = Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * 0.04;
+    steps.push_back(st);
+  }
+  return steps;
+}
+
 // A nearly planar view: the far wall of the synthetic room from 1.2 m (it fills the view) with a small box
 // 0.1-0.3 m in front of it, 1.4 degrees of rotation and 4 cm of translation in random directions (the
 // geometry of the TUM fr1/desk pair). The homography pre-warp leaves the box's parallax as the residual
 // flow. Six pairs with TV-L1 flow; the plain flow gives 0.005-0.017 degrees and, on one pair, the
 // planar ambiguity's other solution (1.2 degrees, 40 degrees of direction).
 TEST_F(TwoViewPrewarpFlow, NearlyPlanarViewThroughTheHomographyPrewarp) {
-  test::SyntheticScene scene;
-  scene.boxes.push_back({Eigen::Vector3d(5.7, -0.15, 0.9), Eigen::Vector3d(5.9, 0.15, 1.2), 9});
+  const test::SyntheticScene scene = nearly_planar_scene();
+  const std::vector<PlanarStep> steps = nearly_planar_steps();
   const Intrinsics k = test::test_camera(320, 240);
   vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
   const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
-  std::mt19937_64 rng(5);
-  std::normal_distribution<double> nz(0.0, 1.0);
   std::vector<double> errors;
   for (int trial = 0; trial < 6; ++trial) {
-    const Eigen::Isometry3d t_wa = test::camera_pose(4.8, 0.1 * trial - 0.25, deg2rad(3 * trial - 8), 1.2, deg2rad(2));
-    Eigen::Isometry3d t_ab = Eigen::Isometry3d::Identity();
-    t_ab.linear() = rotation_from_vector(Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * deg2rad(1.4));
-    t_ab.translation() = Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * 0.04;
+    const Eigen::Isometry3d& t_wa = steps[trial].t_wa;
+    const Eigen::Isometry3d& t_ab = steps[trial].t_ab;
     const Eigen::Isometry3d t_wb = t_wa * t_ab;
     const Motion truth = Motion::between(t_wa, t_wb);
     const ImageF a = scene.render(k, t_wa), b = scene.render(k, t_wb);
@@ -512,20 +532,16 @@ TEST_F(TwoViewPrewarpFlow, DistortedLargeTurnThroughThePrewarp) {
 // the pinhole map on the distorted pixels (0.003-0.022), on the same six pairs. Neither map reproduces the
 // real pair's loss with the pre-warp, so the lens is not its cause.
 TEST_F(TwoViewPrewarpFlow, DistortedNearlyPlanarViewThroughTheHomographyPrewarp) {
-  test::SyntheticScene scene;
-  scene.boxes.push_back({Eigen::Vector3d(5.7, -0.15, 0.9), Eigen::Vector3d(5.9, 0.15, 1.2), 9});
+  const test::SyntheticScene scene = nearly_planar_scene();
+  const std::vector<PlanarStep> steps = nearly_planar_steps();
   const Intrinsics k = fr1_camera_320();
   Intrinsics pinhole = k;
   pinhole.distortion = {};
   vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
   const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
-  std::mt19937_64 rng(5);
-  std::normal_distribution<double> nz(0.0, 1.0);
   for (int trial = 0; trial < 6; ++trial) {
-    const Eigen::Isometry3d t_wa = test::camera_pose(4.8, 0.1 * trial - 0.25, deg2rad(3 * trial - 8), 1.2, deg2rad(2));
-    Eigen::Isometry3d t_ab = Eigen::Isometry3d::Identity();
-    t_ab.linear() = rotation_from_vector(Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * deg2rad(1.4));
-    t_ab.translation() = Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * 0.04;
+    const Eigen::Isometry3d& t_wa = steps[trial].t_wa;
+    const Eigen::Isometry3d& t_ab = steps[trial].t_ab;
     const Eigen::Isometry3d t_wb = t_wa * t_ab;
     const Motion truth = Motion::between(t_wa, t_wb);
     const ImageF a = distort_render(scene.render(pinhole, t_wa), k), b = distort_render(scene.render(pinhole, t_wb), k);
@@ -585,20 +601,16 @@ ImageF rolling_render(const test::SyntheticScene& scene, const Intrinsics& k, co
 // the two (and on one rolling-shutter pair), so it is the planar ambiguity, not the lens. Those estimates
 // carry the planar flag (docs/egomotion.md, "Pre-warp: what it changes").
 TEST_F(TwoViewPrewarpFlow, DistortedNearlyPlanarViewWithARollingShutter) {
-  test::SyntheticScene scene;
-  scene.boxes.push_back({Eigen::Vector3d(5.7, -0.15, 0.9), Eigen::Vector3d(5.9, 0.15, 1.2), 9});
+  const test::SyntheticScene scene = nearly_planar_scene();
+  const std::vector<PlanarStep> steps = nearly_planar_steps();
   const Intrinsics k = fr1_camera_320();
   vision::TvL1Pair tvl1(ctx(), 320, 240, vision::TvL1Params::preset("quality"));
   const FlowFunction flow = [&](const ImageF& x, const ImageF& y) { return tvl1.run(x, y).flow; };
   int flipped = 0;
   for (const double readout : {0.0, 0.7}) {
-    std::mt19937_64 rng(5);
-    std::normal_distribution<double> nz(0.0, 1.0);
     for (int trial = 0; trial < 6; ++trial) {
-      const Eigen::Isometry3d t_wa = test::camera_pose(4.8, 0.1 * trial - 0.25, deg2rad(3 * trial - 8), 1.2, deg2rad(2));
-      Eigen::Isometry3d t_ab = Eigen::Isometry3d::Identity();
-      t_ab.linear() = rotation_from_vector(Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * deg2rad(1.4));
-      t_ab.translation() = Eigen::Vector3d(nz(rng), nz(rng), nz(rng)).normalized() * 0.04;
+      const Eigen::Isometry3d& t_wa = steps[trial].t_wa;
+      const Eigen::Isometry3d& t_ab = steps[trial].t_ab;
       // At constant velocity row y of A and row y of B are one step apart: the truth is the step.
       const Motion truth = Motion::from_pose(t_ab);
       const ImageF a = rolling_render(scene, k, t_wa, t_ab, 0.0, readout);
